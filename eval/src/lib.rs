@@ -1,0 +1,9 @@
+//! `haptic-eval`: episodes, scripted experts, datasets, rewards, scoring and reports.
+//!
+//! Pipeline stages: **scenario** → twin → **episode → dataset → reward** → training →
+//! **evaluation**. This crate joins `haptic-sim` (the twin) and `haptic-policy`.
+
+pub mod error;
+pub mod scenario;
+
+pub use error::{EvalError, Result};

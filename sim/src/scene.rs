@@ -1,0 +1,402 @@
+//! Scene assembly: table, two SO-101 arms, cameras, objects → one MJCF document.
+//!
+//! World frame: the table top is the plane z = 0, +x points away from the arms' bases
+//! (the arms face +x), +y is the left arm's side. The left arm's base frame is at
+//! (0, +0.18, 0.0024), the right arm's at (0, -0.18, 0.0024): 0.36 m apart
+//! ([`crate::robot::ARM_SPACING`]).
+//!
+//! Physics settings: 600 Hz (`timestep` 1/600 s, so the 30 Hz control rate and the
+//! 120 Hz tactile rate are whole numbers of steps: 20 and 5), `implicitfast`
+//! integrator, elliptic friction cones with `impratio` 10, as MuJoCo Menagerie uses for
+//! this arm; fingertip pads use `condim` 6 contacts so a grasp resists twisting.
+//!
+//! Collision groups (contype / conaffinity bits): 1 = table and floor, 2 = objects,
+//! 4 = robot. Robot geoms collide with objects and the table, not with each other
+//! (links of the same arm overlap at their joints, and the two arms never meet in
+//! the tasks).
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Result, SimError};
+use crate::robot::{self, ArmSpec};
+use crate::xml::{Element, num, nums};
+
+/// Physics timestep (s): 600 Hz.
+pub const TIMESTEP: f64 = 1.0 / 600.0;
+
+/// The top camera: a RealSense D435 colour stream at 640×480. Intel's figure for the
+/// sensor is 69°×42° at 16:9; the 4:3 640×480 stream keeps the 42° vertical field
+/// (its intrinsics give fx ≈ 615 px, i.e. about 55° horizontally).
+pub const TOP_CAMERA_FOVY_DEG: f64 = 42.0;
+/// Height of the top camera's optical centre above the table (m).
+pub const TOP_CAMERA_HEIGHT: f64 = 0.85;
+/// The top camera looks straight down at this point of the table (m).
+pub const TOP_CAMERA_TARGET: [f64; 2] = [0.25, 0.0];
+
+/// Default camera image size (the paper's cameras: 640×480).
+pub const DEFAULT_IMAGE: (u32, u32) = (640, 480);
+
+/// A rigid primitive object placed in the scene (tasks add their own objects).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    pub name: String,
+    pub shape: Shape,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Initial position (m) of the object's centre in the world frame.
+    pub pos: [f64; 3],
+    /// Initial rotation about world z (rad).
+    #[serde(default)]
+    pub yaw: f64,
+    /// Sliding friction coefficient.
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    /// RGBA colour.
+    #[serde(default = "default_rgba")]
+    pub rgba: [f64; 4],
+    /// A static (welded) object instead of a free one.
+    #[serde(default)]
+    pub fixed: bool,
+}
+
+fn default_friction() -> f64 {
+    0.8
+}
+fn default_rgba() -> [f64; 4] {
+    [0.85, 0.55, 0.2, 1.0]
+}
+
+/// Primitive shapes, sizes in metres.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Shape {
+    Box { size: [f64; 3] },
+    Sphere { radius: f64 },
+    Cylinder { radius: f64, height: f64 },
+    Capsule { radius: f64, height: f64 },
+    Ellipsoid { radii: [f64; 3] },
+}
+
+impl Shape {
+    fn geom(&self, g: Element) -> Element {
+        match self {
+            Shape::Box { size } => g
+                .attr("type", "box")
+                .attr("size", nums(&size.map(|s| s / 2.0))),
+            Shape::Sphere { radius } => g.attr("type", "sphere").attr("size", num(*radius)),
+            Shape::Cylinder { radius, height } => g
+                .attr("type", "cylinder")
+                .attr("size", nums(&[*radius, height / 2.0])),
+            Shape::Capsule { radius, height } => g
+                .attr("type", "capsule")
+                .attr("size", nums(&[*radius, height / 2.0])),
+            Shape::Ellipsoid { radii } => g.attr("type", "ellipsoid").attr("size", nums(radii)),
+        }
+    }
+
+    fn dims(&self) -> Vec<f64> {
+        match self {
+            Shape::Box { size } => size.to_vec(),
+            Shape::Sphere { radius } => vec![*radius],
+            Shape::Cylinder { radius, height } | Shape::Capsule { radius, height } => {
+                vec![*radius, *height]
+            }
+            Shape::Ellipsoid { radii } => radii.to_vec(),
+        }
+    }
+}
+
+impl ObjectSpec {
+    fn validate(&self) -> Result<()> {
+        let what = format!("object `{}`", self.name);
+        let bad = |message: String| SimError::Invalid {
+            what: what.clone(),
+            message,
+        };
+        if self
+            .shape
+            .dims()
+            .iter()
+            .any(|d| !(*d > 0.0 && d.is_finite()))
+        {
+            return Err(bad(format!(
+                "sizes {:?} must be positive",
+                self.shape.dims()
+            )));
+        }
+        if !(self.mass > 0.0 && self.mass.is_finite()) {
+            return Err(bad(format!("mass {} must be positive", self.mass)));
+        }
+        if self
+            .pos
+            .iter()
+            .chain(std::iter::once(&self.yaw))
+            .any(|v| !v.is_finite())
+        {
+            return Err(bad("pose has a non-finite value".into()));
+        }
+        if !(self.friction >= 0.0) {
+            return Err(bad(format!("friction {} must be >= 0", self.friction)));
+        }
+        Ok(())
+    }
+
+    fn element(&self) -> Element {
+        let geom = self
+            .shape
+            .geom(Element::new("geom"))
+            .attr("name", &self.name)
+            .attr("mass", num(self.mass))
+            .attr("class", "object")
+            .attr("friction", nums(&[self.friction, 0.005, 0.0001]))
+            .attr("rgba", nums(&self.rgba));
+        let mut body = Element::new("body")
+            .attr("name", &self.name)
+            .attr("pos", nums(&self.pos))
+            .attr("euler", format!("0 0 {}", num(self.yaw)));
+        if !self.fixed {
+            body.push(Element::new("freejoint").attr("name", format!("{}_free", self.name)));
+        }
+        body.child(geom)
+    }
+}
+
+/// Everything that decides the assembled scene.
+#[derive(Debug, Clone)]
+pub struct SceneSpec {
+    /// The arms; empty for a bare table (used to compare renders).
+    pub arms: Vec<ArmSpec>,
+    pub objects: Vec<ObjectSpec>,
+    /// Largest image any camera will be asked for (sets MuJoCo's offscreen buffer).
+    pub max_image: (u32, u32),
+    pub timestep: f64,
+    /// Gravity (m/s^2).
+    pub gravity: [f64; 3],
+}
+
+/// Where the repository's `assets/` folder is: `HAPTIC_TWIN_ASSETS` if set, else the
+/// folder next to the crate sources (what a checkout has).
+pub fn assets_dir() -> PathBuf {
+    if let Some(p) = std::env::var_os("HAPTIC_TWIN_ASSETS") {
+        return PathBuf::from(p);
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")
+}
+
+impl SceneSpec {
+    /// The paper's bimanual platform on an empty table.
+    pub fn paper() -> Self {
+        let assets = assets_dir();
+        SceneSpec {
+            arms: vec![ArmSpec::paper_left(&assets), ArmSpec::paper_right(&assets)],
+            objects: vec![],
+            max_image: DEFAULT_IMAGE,
+            timestep: TIMESTEP,
+            gravity: [0.0, 0.0, -9.81],
+        }
+    }
+
+    /// The same table and cameras with no robot.
+    pub fn empty_table() -> Self {
+        SceneSpec {
+            arms: vec![],
+            ..Self::paper()
+        }
+    }
+
+    pub fn with_objects(mut self, objects: Vec<ObjectSpec>) -> Self {
+        self.objects = objects;
+        self
+    }
+
+    /// Assembles the MJCF document.
+    pub fn to_mjcf(&self) -> Result<String> {
+        Ok(self.to_element()?.to_xml())
+    }
+
+    pub fn to_element(&self) -> Result<Element> {
+        if !(self.timestep > 0.0 && self.timestep <= 0.01) {
+            return Err(SimError::Invalid {
+                what: "timestep".into(),
+                message: format!("{} s is outside (0, 0.01]", self.timestep),
+            });
+        }
+        let mut names = std::collections::HashSet::new();
+        for o in &self.objects {
+            o.validate()?;
+            if !names.insert(o.name.clone()) {
+                return Err(SimError::Invalid {
+                    what: format!("object `{}`", o.name),
+                    message: "the name is used twice".into(),
+                });
+            }
+        }
+        let (w, h) = self.max_image;
+        let mut root = Element::new("mujoco").attr("model", "haptic-twin");
+        root.push(
+            Element::new("compiler")
+                .attr("angle", "radian")
+                .attr("autolimits", "true"),
+        );
+        root.push(
+            Element::new("option")
+                .attr("timestep", num(self.timestep))
+                .attr("gravity", nums(&self.gravity))
+                .attr("integrator", "implicitfast")
+                .attr("cone", "elliptic")
+                .attr("impratio", "10"),
+        );
+        root.push(
+            Element::new("visual")
+                .child(
+                    Element::new("global")
+                        .attr("offwidth", w.max(DEFAULT_IMAGE.0))
+                        .attr("offheight", h.max(DEFAULT_IMAGE.1)),
+                )
+                .child(Element::new("quality").attr("shadowsize", "2048"))
+                .child(
+                    Element::new("headlight")
+                        .attr("ambient", "0.25 0.25 0.25")
+                        .attr("diffuse", "0.3 0.3 0.3")
+                        .attr("specular", "0 0 0"),
+                ),
+        );
+        root.push(defaults());
+        root.push(
+            Element::new("asset")
+                .child(
+                    Element::new("texture")
+                        .attr("name", "floor_grid")
+                        .attr("type", "2d")
+                        .attr("builtin", "checker")
+                        .attr("rgb1", "0.25 0.27 0.3")
+                        .attr("rgb2", "0.2 0.22 0.25")
+                        .attr("width", "256")
+                        .attr("height", "256"),
+                )
+                .child(
+                    Element::new("material")
+                        .attr("name", "floor")
+                        .attr("texture", "floor_grid")
+                        .attr("texrepeat", "8 8"),
+                )
+                .child(
+                    Element::new("material")
+                        .attr("name", "table")
+                        .attr("rgba", "0.52 0.46 0.4 1"),
+                ),
+        );
+        let mut world = Element::new("worldbody");
+        world.push(
+            Element::new("light")
+                .attr("name", "key")
+                .attr("pos", "0.3 0.4 1.6")
+                .attr("dir", "-0.1 -0.25 -1")
+                .attr("diffuse", "0.45 0.45 0.45")
+                .attr("castshadow", "true"),
+        );
+        world.push(
+            Element::new("geom")
+                .attr("name", "floor")
+                .attr("type", "plane")
+                .attr("pos", "0 0 -0.75")
+                .attr("size", "3 3 0.1")
+                .attr("material", "floor")
+                .attr("class", "static"),
+        );
+        world.push(
+            Element::new("geom")
+                .comment("table: 1.2 m x 0.9 m, top surface at z = 0")
+                .attr("name", "table")
+                .attr("type", "box")
+                .attr("pos", "0.25 0 -0.02")
+                .attr("size", "0.6 0.45 0.02")
+                .attr("material", "table")
+                .attr("class", "static"),
+        );
+        // top camera: looks straight down, image up = +x (away from the arms), so the
+        // left arm appears on the image's left
+        world.push(
+            Element::new("camera")
+                .comment("top: RealSense D435 stand-in, looking down at the workspace")
+                .attr("name", "top")
+                .attr(
+                    "pos",
+                    nums(&[
+                        TOP_CAMERA_TARGET[0],
+                        TOP_CAMERA_TARGET[1],
+                        TOP_CAMERA_HEIGHT,
+                    ]),
+                )
+                .attr("xyaxes", "0 -1 0 1 0 0")
+                .attr("fovy", num(TOP_CAMERA_FOVY_DEG)),
+        );
+        let mut actuators = Element::new("actuator");
+        let mut equality = Element::new("equality");
+        for arm in &self.arms {
+            let urdf = robot::load_urdf(&arm.urdf)?;
+            let m = robot::arm_to_mjcf(arm, &urdf)?;
+            world.push(m.body);
+            for a in m.actuators {
+                actuators.push(a);
+            }
+            for e in m.equalities {
+                equality.push(e);
+            }
+        }
+        for o in &self.objects {
+            world.push(o.element());
+        }
+        root.push(world);
+        if !equality.children.is_empty() {
+            root.push(equality);
+        }
+        if !actuators.children.is_empty() {
+            root.push(actuators);
+        }
+        Ok(root)
+    }
+}
+
+fn defaults() -> Element {
+    Element::new("default")
+        .child(
+            Element::new("default").attr("class", "static").child(
+                Element::new("geom")
+                    .attr("contype", "1")
+                    .attr("conaffinity", "6")
+                    .attr("friction", "0.8 0.005 0.0001"),
+            ),
+        )
+        .child(
+            Element::new("default").attr("class", "object").child(
+                Element::new("geom")
+                    .attr("contype", "2")
+                    .attr("conaffinity", "7")
+                    .attr("condim", "4"),
+            ),
+        )
+        .child(
+            Element::new("default")
+                .attr("class", "robot")
+                .child(
+                    Element::new("geom")
+                        .attr("contype", "4")
+                        .attr("conaffinity", "3")
+                        .attr("friction", "0.8 0.005 0.0001")
+                        .attr("rgba", "0.93 0.93 0.9 1"),
+                )
+                .child(
+                    Element::new("default").attr("class", "pad").child(
+                        Element::new("geom")
+                            .comment("elastomer fingertip pads: grippy, soft, twist-resistant")
+                            .attr("condim", "6")
+                            .attr("friction", "1.2 0.005 0.0005")
+                            .attr("solref", "0.01 1")
+                            .attr("priority", "1")
+                            .attr("rgba", "0.15 0.15 0.18 1"),
+                    ),
+                ),
+        )
+}
