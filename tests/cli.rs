@@ -41,7 +41,14 @@ fn scene_export_loads_in_mujoco_unchanged() {
     // 12 servos; 1 finger coupling
     assert_eq!((f.njnt, f.nu, f.neq), (14, 12, 1));
     for name in ["top", "wrist_left", "wrist_right"] {
-        assert!(model.name_to_id(haptic_sim::mujoco_rs::prelude::MjtObjBase::mjOBJ_CAMERA, name).is_some());
+        assert!(
+            model
+                .name_to_id(
+                    haptic_sim::mujoco_rs::prelude::MjtObjBase::mjOBJ_CAMERA,
+                    name
+                )
+                .is_some()
+        );
     }
 
     match python() {
@@ -54,8 +61,17 @@ fn scene_export_loads_in_mujoco_unchanged() {
                 d = mujoco.MjData(m)\n\
                 mujoco.mj_step(m, d)\n\
                 print(mujoco.__version__, m.njnt, m.nu, m.ncam, m.nbody)\n";
-            let o = Command::new(py).arg("-c").arg(script).arg(&out).output().unwrap();
-            assert!(o.status.success(), "python mujoco failed: {}", String::from_utf8_lossy(&o.stderr));
+            let o = Command::new(py)
+                .arg("-c")
+                .arg(script)
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(
+                o.status.success(),
+                "python mujoco failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             let text = String::from_utf8_lossy(&o.stdout);
             let expect = format!("3.17.0 {} {} {} {}", f.njnt, f.nu, f.ncam, f.nbody);
             assert_eq!(text.trim(), expect);
@@ -69,7 +85,9 @@ fn render_writes_a_png_of_the_requested_size() {
     let dir = scratch("render");
     let out = dir.join("top.png");
     let st = bin()
-        .args(["render", "--camera", "top", "--width", "320", "--height", "200", "-o"])
+        .args([
+            "render", "--camera", "top", "--width", "320", "--height", "200", "-o",
+        ])
         .arg(&out)
         .status()
         .unwrap();
@@ -82,33 +100,57 @@ fn render_writes_a_png_of_the_requested_size() {
 
 #[test]
 fn bench_prints_json_with_a_ratio() {
-    let o = bin().args(["bench", "--json", "--seconds", "0.5"]).output().unwrap();
+    let o = bin()
+        .args(["bench", "--json", "--seconds", "0.2"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let bare = v["bare_mj_step_steps_per_s"].as_f64().unwrap();
-    let twin = v["twin_step_steps_per_s"].as_f64().unwrap();
+    let p = &v["physics"];
+    let bare = p["bare_mj_step_steps_per_s"].as_f64().unwrap();
+    let twin = p["twin_step_steps_per_s"].as_f64().unwrap();
     assert!(bare > 0.0 && twin > 0.0);
-    let ratio = v["twin_over_bare_time_ratio"].as_f64().unwrap();
+    let ratio = p["twin_over_bare_time_ratio"].as_f64().unwrap();
     assert!((ratio - bare / twin).abs() < 1e-6 * ratio.max(1.0));
 }
 
 #[test]
 fn bad_input_gives_a_clear_error_and_no_panic() {
-    let o = bin().args(["scene", "export", "--scenario", "jam", "-o", "/tmp/x.xml"]).output().unwrap();
+    let o = bin()
+        .args(["scene", "export", "--scenario", "jam", "-o", "/tmp/x.xml"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("unknown scenario `jam`") && err.contains("jar"), "{err}");
+    assert!(
+        err.contains("unknown scenario `jam`") && err.contains("jar"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
 
-    let o = bin().args(["render", "--camera", "ceiling", "-o", "/tmp/x.png"]).output().unwrap();
+    let o = bin()
+        .args(["render", "--camera", "ceiling", "-o", "/tmp/x.png"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("unknown camera `ceiling`"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("unknown camera `ceiling`"),
+        "{err}"
+    );
 
     let dir = scratch("badscenario");
     let f = dir.join("mine.toml");
     std::fs::write(&f, "name = \"mine\"\ninstruction = \"x\"\ntime_limit_s = 5\n[[objects]]\nname = \"b\"\nshape = { type = \"cube\", size = 1 }\nmass = 1\npos = [0, 0, 0]\n").unwrap();
-    let o = bin().args(["scene", "export", "--scenario"]).arg(&f).args(["-o", "/tmp/x.xml"]).output().unwrap();
+    let o = bin()
+        .args(["scene", "export", "--scenario"])
+        .arg(&f)
+        .args(["-o", "/tmp/x.xml"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("mine.toml") && err.contains("cube"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("mine.toml") && err.contains("cube"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
