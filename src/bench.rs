@@ -12,20 +12,32 @@ use serde_json::json;
 /// A pose both arms hold during the measurement (servo radians).
 const HOLD: [f64; 6] = [0.2, -0.6, 0.9, 0.6, 0.0, 0.5];
 /// Rounds per variant; the median is reported.
-const ROUNDS: usize = 5;
+const ROUNDS: usize = 9;
 
-/// Runs `f` once untimed, then `ROUNDS` times; returns the median seconds.
-fn median_secs(mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..ROUNDS)
-        .map(|_| {
-            let t0 = Instant::now();
-            f();
-            t0.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[ROUNDS / 2]
+/// Times `a` and `b` alternately over `ROUNDS` rounds (after one untimed run of each):
+/// returns their median seconds and the median of the per-round ratios b / a, which
+/// cancels most of the machine's drift between rounds.
+fn paired_secs(mut a: impl FnMut(), mut b: impl FnMut()) -> (f64, f64, f64) {
+    a();
+    b();
+    let (mut ta, mut tb, mut ratio) = (vec![], vec![], vec![]);
+    for _ in 0..ROUNDS {
+        let t0 = Instant::now();
+        a();
+        let sa = t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        b();
+        let sb = t0.elapsed().as_secs_f64();
+        ta.push(sa);
+        tb.push(sb);
+        ratio.push(sb / sa);
+    }
+    (median(ta), median(tb), median(ratio))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 pub fn run(as_json: bool, seconds: f64) -> Result<()> {
@@ -47,21 +59,24 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
     while t0.elapsed().as_secs_f64() < 0.5 {
         bare.step();
     }
-    let bare_s = median_secs(|| {
-        bare.qpos_mut().copy_from_slice(&start);
-        bare.qvel_mut().fill(0.0);
-        for _ in 0..steps {
-            bare.step();
-        }
-    });
-    let twin_s = median_secs(|| {
-        twin.data_mut().qpos_mut().copy_from_slice(&start);
-        twin.data_mut().qvel_mut().fill(0.0);
-        twin.step_n(steps);
-    });
+    let (bare_s, twin_s, twin_ratio) = paired_secs(
+        || {
+            bare.qpos_mut().copy_from_slice(&start);
+            bare.qvel_mut().fill(0.0);
+            for _ in 0..steps {
+                bare.step();
+            }
+        },
+        || {
+            twin.data_mut().qpos_mut().copy_from_slice(&start);
+            twin.data_mut().qvel_mut().fill(0.0);
+            twin.step_n(steps);
+        },
+    );
 
     let bare_rate = steps as f64 / bare_s;
     let twin_rate = steps as f64 / twin_s;
+    let pads = pads_on_off(seconds)?;
     let report = json!({
         "steps_per_round": steps,
         "rounds": ROUNDS,
@@ -69,9 +84,10 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
         "physics": {
             "bare_mj_step_steps_per_s": bare_rate,
             "twin_step_steps_per_s": twin_rate,
-            "twin_over_bare_time_ratio": twin_s / bare_s,
+            "twin_over_bare_time_ratio": twin_ratio,
             "twin_realtime_factor": twin_rate * dt,
-        }
+        },
+        "tactile": pads,
     });
     if as_json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -79,8 +95,83 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
         println!("physics: {steps} steps of {dt:.5} s, median of {ROUNDS} rounds");
         println!("  bare mj_step     {bare_rate:>10.0} steps/s");
         println!("  twin step        {twin_rate:>10.0} steps/s");
-        println!("  time ratio twin/bare {:.3}", twin_s / bare_s);
+        println!("  time ratio twin/bare {twin_ratio:.3}");
         println!("  real-time factor {:.1}x", twin_rate * dt);
+        println!("tactile pads, right gripper squeezing a box (120 Hz sampling):");
+        println!(
+            "  pads off         {:>10.0} steps/s",
+            pads["pads_off_steps_per_s"].as_f64().unwrap_or(0.0)
+        );
+        println!(
+            "  pads on          {:>10.0} steps/s",
+            pads["pads_on_steps_per_s"].as_f64().unwrap_or(0.0)
+        );
+        println!(
+            "  time ratio on/off {:.3}",
+            pads["on_over_off_time_ratio"].as_f64().unwrap_or(0.0)
+        );
     }
     Ok(())
+}
+
+/// Twin stepping with the pads' sensors and 120 Hz sampling on vs a scene without
+/// them, both with the right gripper squeezing a box so the sensors have work to do.
+fn pads_on_off(seconds: f64) -> Result<serde_json::Value> {
+    use haptic_sim::tactile::{TactileArray, TactileConfig};
+    use haptic_sim::{ObjectSpec, Shape, Side};
+    let build = |tactile: bool| -> Result<Twin> {
+        let mut spec = SceneSpec::paper();
+        spec.gravity = [0.0; 3];
+        spec.tactile = tactile;
+        let probe = Twin::new(&spec)?;
+        let (tool, _) = probe.tool_pose(Side::Right)?;
+        let spec = spec.with_objects(vec![ObjectSpec {
+            name: "box".into(),
+            shape: Shape::Box {
+                size: [0.03, 0.04, 0.03],
+            },
+            mass: 0.05,
+            pos: tool,
+            yaw: 0.0,
+            friction: 0.8,
+            rgba: [0.2, 0.5, 0.9, 1.0],
+            fixed: false,
+        }]);
+        let mut twin = Twin::new(&spec)?;
+        let mut q = twin.joint_positions(Side::Right)?;
+        q[5] = 0.045;
+        twin.set_joint_positions(Side::Right, q)?;
+        let mut t = twin.targets(Side::Right)?;
+        t[5] = 0.6; // past contact (0.8 rad): a firm squeeze
+        twin.set_targets(Side::Right, t)?;
+        twin.step_n(600);
+        twin.check_stable()?;
+        Ok(twin)
+    };
+    let mut off = build(false)?;
+    let mut on = build(true)?;
+    let mut tactile = TactileArray::new(&on, TactileConfig::default())?;
+    let steps = (seconds / off.timestep()).round().max(1.0) as usize;
+    let (s_off, s_on) = (off.data().qpos().to_vec(), on.data().qpos().to_vec());
+    let mut frames = 0usize;
+    let (off_s, on_s, ratio) = paired_secs(
+        || {
+            off.data_mut().qpos_mut().copy_from_slice(&s_off);
+            for _ in 0..steps {
+                off.step();
+            }
+        },
+        || {
+            on.data_mut().qpos_mut().copy_from_slice(&s_on);
+            for _ in 0..steps {
+                frames += tactile.step(&mut on).len();
+            }
+        },
+    );
+    Ok(json!({
+        "pads_off_steps_per_s": steps as f64 / off_s,
+        "pads_on_steps_per_s": steps as f64 / on_s,
+        "on_over_off_time_ratio": ratio,
+        "frames_sampled": frames,
+    }))
 }

@@ -42,13 +42,40 @@ enum Command {
         #[arg(long, default_value_t = 480)]
         height: u32,
     },
+    /// The fingertip tactile pads.
+    Tactile {
+        #[command(subcommand)]
+        action: TactileAction,
+    },
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
         json: bool,
         /// Simulated seconds per measurement.
-        #[arg(long, default_value_t = 5.0)]
+        #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+    },
+}
+
+#[derive(Subcommand)]
+enum TactileAction {
+    /// Press a shape into one pad with a set force and print the taxel map.
+    Probe {
+        /// sphere (20 mm), box (12 mm flat face), cylinder (12 mm disc) or edge.
+        #[arg(long, default_value = "sphere")]
+        shape: String,
+        /// Pressing force (N).
+        #[arg(long)]
+        force: f64,
+        /// Contact point on the pad, metres from its centre: X along the columns,
+        /// Y towards row 0.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        offset: Option<Vec<f64>>,
+        /// Noise seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -102,7 +129,88 @@ fn run(cli: Cli) -> Result<()> {
                 output.display()
             );
         }
+        Command::Tactile {
+            action:
+                TactileAction::Probe {
+                    shape,
+                    force,
+                    offset,
+                    seed,
+                    json,
+                },
+        } => tactile_probe(&shape, force, offset, seed, json)?,
         Command::Bench { json, seconds } => bench::run(json, seconds)?,
+    }
+    Ok(())
+}
+
+fn tactile_probe(
+    shape: &str,
+    force: f64,
+    offset: Option<Vec<f64>>,
+    seed: u64,
+    json: bool,
+) -> Result<()> {
+    use haptic_sim::probe::{Probe, ProbeShape};
+    use haptic_sim::tactile::{TactileConfig, TactileFrame};
+    let shape: ProbeShape = shape.parse()?;
+    let offset = match offset.as_deref() {
+        None => [0.0, 0.0],
+        Some([x, y]) => [*x, *y],
+        Some(other) => anyhow::bail!("--offset takes two numbers X,Y (m), got {other:?}"),
+    };
+    if offset.iter().any(|v| v.abs() > 0.011) {
+        anyhow::bail!("--offset {offset:?} is off the 22 mm pad (|X|, |Y| <= 0.011 m)");
+    }
+    let cfg = TactileConfig {
+        seed,
+        ..TactileConfig::default()
+    };
+    let frame = Probe::press(shape, force, offset, cfg.clone())?;
+    let cop = TactileFrame::cop(&frame.load[0]);
+    if json {
+        let v = serde_json::json!({
+            "shape": format!("{shape:?}").to_lowercase(),
+            "map_n": frame.pads[0],
+            "load_n": frame.load[0],
+            "sum_n": frame.reading_sum(0),
+            "load_sum_n": frame.load_sum(0),
+            "applied_n": force,
+            "solver_normal_n": frame.normal_force[0],
+            "cop": cop,
+            "floor_n": cfg.floor_n,
+            "saturation_n": cfg.saturation_n,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "{shape:?} pressed with {force} N at ({:.4}, {:.4}) m; pad 0 readings (N), row 0 = proximal edge:",
+            offset[0], offset[1]
+        );
+        for row in &frame.pads[0] {
+            let cells: Vec<String> = row
+                .iter()
+                .map(|v| {
+                    if *v == 0.0 {
+                        "    .".to_string()
+                    } else {
+                        format!("{v:5.2}")
+                    }
+                })
+                .collect();
+            println!("  {}", cells.join(" "));
+        }
+        println!(
+            "sum of readings {:.3} N (taxels under the {} N floor read 0); elastomer load {:.3} N; solver normal force {:.3} N",
+            frame.reading_sum(0),
+            cfg.floor_n,
+            frame.load_sum(0),
+            frame.normal_force[0]
+        );
+        match cop {
+            Some([x, y]) => println!("centre of pressure (0..1 grid): ({x:.3}, {y:.3})"),
+            None => println!("no contact"),
+        }
     }
     Ok(())
 }

@@ -197,6 +197,9 @@ fn parallel_gripper_squeezes_a_box_up_to_the_servo_limit() {
         fixed: false,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
+    let mut q = twin.joint_positions(Side::Right).unwrap();
+    q[5] = 0.045; // fingers open around the box from the start
+    twin.set_joint_positions(Side::Right, q).unwrap();
     let boxg = twin.id(MjtObjBase::mjOBJ_GEOM, "box").unwrap();
     let contact_angle = 0.02 / PINION_RADIUS; // each pad face 20 mm from the centre
     let mut t = twin.targets(Side::Right).unwrap();

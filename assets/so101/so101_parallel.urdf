@@ -12,8 +12,12 @@
     body's x axis (finger_b mirrors finger_a: <mimic>);
   - joint `gripper` is finger_a's slide, 0 (closed, pads touching) .. 45 mm per
     finger, i.e. a 0..90 mm opening; servo angle = slide / 0.025 m, 0..1.8 rad;
-  - each finger carries a flat pad (collision `pad`, 22 x 22 x 3 mm, inner face in
-    the finger's local -x direction) sized for a 10 x 10 taxel array at 2 mm pitch;
+  - each finger carries a flat elastomer pad (link finger_*_pad, collision `pad`,
+    22 x 22 x 3 mm, sensing face towards the grasp: the pad's local -x face) sized for
+    a 10 x 10 taxel array at 2 mm pitch. The pad rides on a short slide joint along its
+    normal (finger_*_pad, compression positive): haptic-twin gives it the elastomer's
+    stiffness (URDF has no springs), so grip force follows how far the fingers close
+    past contact, as on a real skin;
   - the pad centres sit on the tool point `gripperframe`, so the grasp centre is the
     same point as on the standard gripper.
   Jaw force at stall: the pinion torque is shared by the two racks, tau = 2 F r, so
@@ -176,14 +180,6 @@
       <origin xyz="0.006 0 -0.024" rpy="0 0 0"/>
       <geometry><box size="0.006 0.024 0.056"/></geometry>
     </collision>
-    <visual name="pad">
-      <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
-      <geometry><box size="0.003 0.022 0.022"/></geometry>
-    </visual>
-    <collision name="pad">
-      <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
-      <geometry><box size="0.003 0.022 0.022"/></geometry>
-    </collision>
   </link>
   <joint name="gripper" type="prismatic">
     <parent link="gripper"/>
@@ -192,6 +188,28 @@
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="0.045" effort="117.6" velocity="0.1178"/>
     <dynamics damping="960" friction="2.08"/>
+  </joint>
+  <link name="finger_a_pad">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.005"/>
+      <inertia ixx="4e-7" iyy="2e-7" izz="2e-7" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual name="pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.003 0.022 0.022"/></geometry>
+    </visual>
+    <collision name="pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.003 0.022 0.022"/></geometry>
+    </collision>
+  </link>
+  <joint name="finger_a_pad" type="prismatic">
+    <parent link="finger_a"/>
+    <child link="finger_a_pad"/>
+    <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-0.0005" upper="0.0025" effort="1000" velocity="1"/>
   </joint>
   <link name="finger_b">
     <inertial>
@@ -207,14 +225,6 @@
       <origin xyz="0.006 0 -0.024" rpy="0 0 0"/>
       <geometry><box size="0.006 0.024 0.056"/></geometry>
     </collision>
-    <visual name="pad">
-      <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
-      <geometry><box size="0.003 0.022 0.022"/></geometry>
-    </visual>
-    <collision name="pad">
-      <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
-      <geometry><box size="0.003 0.022 0.022"/></geometry>
-    </collision>
   </link>
   <joint name="finger_b" type="prismatic">
     <parent link="gripper"/>
@@ -224,6 +234,28 @@
     <limit lower="0" upper="0.045" effort="117.6" velocity="0.1178"/>
     <dynamics damping="0" friction="0"/>
     <mimic joint="gripper" multiplier="1" offset="0"/>
+  </joint>
+  <link name="finger_b_pad">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.005"/>
+      <inertia ixx="4e-7" iyy="2e-7" izz="2e-7" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual name="pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.003 0.022 0.022"/></geometry>
+    </visual>
+    <collision name="pad">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.003 0.022 0.022"/></geometry>
+    </collision>
+  </link>
+  <joint name="finger_b_pad" type="prismatic">
+    <parent link="finger_b"/>
+    <child link="finger_b_pad"/>
+    <origin xyz="0.0015 0 -0.0381274" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-0.0005" upper="0.0025" effort="1000" velocity="1"/>
   </joint>
   <link name="gripperframe">
 

@@ -4,6 +4,7 @@
 //! **evaluation**. This crate joins `haptic-sim` (the twin) and `haptic-policy`.
 
 pub mod error;
+pub mod reward;
 pub mod scenario;
 
 pub use error::{EvalError, Result};

@@ -8,9 +8,12 @@
 pub mod camera;
 pub mod error;
 pub mod export;
+pub mod kinematics;
+pub mod probe;
 pub mod robot;
 pub mod scene;
 pub mod servo;
+pub mod tactile;
 pub mod twin;
 pub mod xml;
 

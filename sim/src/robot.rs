@@ -22,6 +22,7 @@ use urdf_rs::{Geometry, JointType};
 
 use crate::error::{Result, SimError};
 use crate::servo::{self, Sts3215};
+use crate::tactile;
 use crate::xml::{Element, num, nums};
 
 /// How the gripper servo drives the fingers.
@@ -249,6 +250,19 @@ pub struct ArmMjcf {
     pub body: Element,
     pub actuators: Vec<Element>,
     pub equalities: Vec<Element>,
+    /// Tactile sensors of the arm's pads (when asked for).
+    pub sensors: Vec<Element>,
+}
+
+/// What the conversion adds beyond the URDF.
+struct Extras<'a> {
+    /// Give pads a taxel skin and a `<tactile>` sensor.
+    tactile: bool,
+    /// Physics timestep (s), for the pads' stabilising armature.
+    timestep: f64,
+    actuators: &'a mut Vec<Element>,
+    equalities: &'a mut Vec<Element>,
+    sensors: &'a mut Vec<Element>,
 }
 
 fn pose_attrs(e: Element, xyz: [f64; 3], rpy: [f64; 3]) -> Element {
@@ -261,8 +275,14 @@ fn pose_attrs(e: Element, xyz: [f64; 3], rpy: [f64; 3]) -> Element {
     }
 }
 
-/// Converts one URDF arm into MJCF.
-pub fn arm_to_mjcf(spec: &ArmSpec, robot: &urdf_rs::Robot) -> Result<ArmMjcf> {
+/// Converts one URDF arm into MJCF; with `tactile`, every pad gets a taxel skin and a
+/// native tactile sensor (see [`crate::tactile`]).
+pub fn arm_to_mjcf(
+    spec: &ArmSpec,
+    robot: &urdf_rs::Robot,
+    tactile: bool,
+    timestep: f64,
+) -> Result<ArmMjcf> {
     let prefix = spec.prefix();
     let root = robot
         .links
@@ -273,25 +293,26 @@ pub fn arm_to_mjcf(spec: &ArmSpec, robot: &urdf_rs::Robot) -> Result<ArmMjcf> {
             element: format!("robot `{}`", robot.name),
             message: "no root link".into(),
         })?;
-    let mut out = ArmMjcf {
-        body: Element::new("body"),
-        actuators: vec![],
-        equalities: vec![],
-    };
+    let (mut actuators, mut equalities, mut sensors) = (vec![], vec![], vec![]);
     let base = Element::new("body")
         .attr("name", format!("{prefix}{}", root.name))
         .attr("pos", nums(&spec.base_pos))
         .attr("euler", format!("0 0 {}", num(spec.base_yaw)))
         .attr("childclass", "robot");
-    out.body = link_contents(
-        spec,
-        robot,
-        root,
-        base,
-        &mut out.actuators,
-        &mut out.equalities,
-    )?;
-    Ok(out)
+    let mut extras = Extras {
+        tactile,
+        timestep,
+        actuators: &mut actuators,
+        equalities: &mut equalities,
+        sensors: &mut sensors,
+    };
+    let body = link_contents(spec, robot, root, base, &mut extras)?;
+    Ok(ArmMjcf {
+        body,
+        actuators,
+        equalities,
+        sensors,
+    })
 }
 
 fn link_contents(
@@ -299,8 +320,7 @@ fn link_contents(
     robot: &urdf_rs::Robot,
     link: &urdf_rs::Link,
     mut body: Element,
-    actuators: &mut Vec<Element>,
-    equalities: &mut Vec<Element>,
+    extras: &mut Extras,
 ) -> Result<Element> {
     let prefix = spec.prefix();
     let inertial = &link.inertial;
@@ -321,8 +341,14 @@ fn link_contents(
     }
     for (idx, c) in link.collision.iter().enumerate() {
         let suffix = c.name.clone().unwrap_or_else(|| idx.to_string());
-        let mut g = pose_attrs(Element::new("geom"), c.origin.xyz.0, c.origin.rpy.0)
-            .attr("name", format!("{prefix}{}_{suffix}", link.name));
+        // a link named after its only shape (`finger_a_pad` holding `pad`) names the geom
+        let name = if link.name.ends_with(&format!("_{suffix}")) {
+            format!("{prefix}{}", link.name)
+        } else {
+            format!("{prefix}{}_{suffix}", link.name)
+        };
+        let mut g =
+            pose_attrs(Element::new("geom"), c.origin.xyz.0, c.origin.rpy.0).attr("name", &name);
         g = match &c.geometry {
             Geometry::Box { size } => g.attr("type", "box").attr(
                 "size",
@@ -337,10 +363,41 @@ fn link_contents(
             Geometry::Sphere { radius } => g.attr("type", "sphere").attr("size", num(*radius)),
             Geometry::Mesh { .. } => unreachable!("rejected by validate()"),
         };
-        if c.name.as_deref() == Some("pad") {
+        let is_pad = c.name.as_deref() == Some("pad");
+        if is_pad {
             g = g.attr("class", "pad");
         }
         body.push(g);
+        if is_pad && extras.tactile {
+            let Geometry::Box { size } = &c.geometry else {
+                return Err(SimError::BadUrdfElement {
+                    path: spec.urdf.clone(),
+                    element: format!("link `{}` <collision name=\"pad\">", link.name),
+                    message: "a tactile pad must be a box".into(),
+                });
+            };
+            let (pos, quat) = tactile::skin_pose(c.origin.xyz.0, c.origin.rpy.0, size.0);
+            let skin = format!("{name}_skin");
+            body.push(
+                Element::new("geom")
+                    .attr("name", &skin)
+                    .attr("type", "mesh")
+                    .attr("mesh", tactile::SKIN_MESH)
+                    .attr("pos", nums(&pos))
+                    .attr("quat", nums(&quat))
+                    .attr("contype", "0")
+                    .attr("conaffinity", "0")
+                    .attr("mass", "0")
+                    .attr("group", "4")
+                    .attr("rgba", "0.2 0.6 1 0.4"),
+            );
+            extras.sensors.push(
+                Element::new("tactile")
+                    .attr("name", format!("{name}_tactile"))
+                    .attr("geom", &skin)
+                    .attr("mesh", tactile::SKIN_MESH),
+            );
+        }
     }
     for joint in robot.joints.iter().filter(|j| j.parent.link == link.name) {
         let child = robot
@@ -377,10 +434,11 @@ fn link_contents(
         let mut cb = pose_attrs(Element::new("body"), xyz, rpy)
             .attr("name", format!("{prefix}{}", child.name));
         if joint.joint_type != JointType::Fixed {
-            cb.push(joint_element(spec, joint));
+            cb.push(joint_element(spec, joint, extras.timestep));
             let jname = format!("{prefix}{}", joint.name);
             match &joint.mimic {
-                Some(m) => equalities.push(
+                _ if is_elastomer(joint) => {}
+                Some(m) => extras.equalities.push(
                     Element::new("joint")
                         .attr("name", format!("{jname}_mimic"))
                         .attr("joint1", &jname)
@@ -397,12 +455,10 @@ fn link_contents(
                         )
                         .attr("solref", "0.005 1"),
                 ),
-                None => actuators.push(actuator_element(spec, joint)),
+                None => extras.actuators.push(actuator_element(spec, joint)),
             }
         }
-        body.push(link_contents(
-            spec, robot, child, cb, actuators, equalities,
-        )?);
+        body.push(link_contents(spec, robot, child, cb, extras)?);
     }
     Ok(body)
 }
@@ -410,16 +466,23 @@ fn link_contents(
 /// Vertical field of view of the wrist cameras (IMX335 module with a wide lens).
 pub const WRIST_CAMERA_FOVY_DEG: f64 = 70.0;
 
+/// A pad's elastomer joint: a passive slide (`finger_*_pad`) with the skin's stiffness.
+fn is_elastomer(joint: &urdf_rs::Joint) -> bool {
+    joint.joint_type == JointType::Prismatic && joint.child.link.ends_with("_pad")
+}
+
 fn is_rack_driven(spec: &ArmSpec, joint: &urdf_rs::Joint) -> Option<f64> {
     match spec.gripper {
-        GripperDrive::RackPinion { pitch_radius } if joint.joint_type == JointType::Prismatic => {
+        GripperDrive::RackPinion { pitch_radius }
+            if joint.joint_type == JointType::Prismatic && !is_elastomer(joint) =>
+        {
             Some(pitch_radius)
         }
         _ => None,
     }
 }
 
-fn joint_element(spec: &ArmSpec, joint: &urdf_rs::Joint) -> Element {
+fn joint_element(spec: &ArmSpec, joint: &urdf_rs::Joint, timestep: f64) -> Element {
     let prefix = spec.prefix();
     let kind = if joint.joint_type == JointType::Prismatic {
         "slide"
@@ -438,6 +501,13 @@ fn joint_element(spec: &ArmSpec, joint: &urdf_rs::Joint) -> Element {
         e = e
             .attr("damping", num(d.damping))
             .attr("frictionloss", num(d.friction));
+    }
+    if is_elastomer(joint) {
+        return e
+            .attr("stiffness", num(tactile::PAD_STIFFNESS))
+            .attr("springref", "0")
+            .attr("damping", num(tactile::PAD_DAMPING))
+            .attr("armature", num(tactile::pad_armature(timestep)));
     }
     // the rotor's inertia, reflected through the drive; a mimicking finger moves with
     // the driven one, whose armature already holds the whole rotor

@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, SimError};
 use crate::robot::{self, ArmSpec};
+use crate::tactile;
 use crate::xml::{Element, num, nums};
 
 /// Physics timestep (s): 600 Hz.
@@ -173,6 +174,8 @@ pub struct SceneSpec {
     pub timestep: f64,
     /// Gravity (m/s^2).
     pub gravity: [f64; 3],
+    /// Give the fingertip pads their taxel skins and tactile sensors.
+    pub tactile: bool,
 }
 
 /// Where the repository's `assets/` folder is: `HAPTIC_TWIN_ASSETS` if set, else the
@@ -194,6 +197,7 @@ impl SceneSpec {
             max_image: DEFAULT_IMAGE,
             timestep: TIMESTEP,
             gravity: [0.0, 0.0, -9.81],
+            tactile: true,
         }
     }
 
@@ -334,15 +338,19 @@ impl SceneSpec {
         );
         let mut actuators = Element::new("actuator");
         let mut equality = Element::new("equality");
+        let mut sensors = Element::new("sensor");
         for arm in &self.arms {
             let urdf = robot::load_urdf(&arm.urdf)?;
-            let m = robot::arm_to_mjcf(arm, &urdf)?;
+            let m = robot::arm_to_mjcf(arm, &urdf, self.tactile, self.timestep)?;
             world.push(m.body);
-            for a in m.actuators {
-                actuators.push(a);
-            }
-            for e in m.equalities {
-                equality.push(e);
+            actuators.children.extend(m.actuators);
+            equality.children.extend(m.equalities);
+            sensors.children.extend(m.sensors);
+        }
+        if !sensors.children.is_empty() {
+            // the skins' shared taxel grid
+            if let Some(asset) = root.children.iter_mut().find(|e| e.tag == "asset") {
+                asset.push(tactile::skin_mesh_element());
             }
         }
         for o in &self.objects {
@@ -355,11 +363,15 @@ impl SceneSpec {
         if !actuators.children.is_empty() {
             root.push(actuators);
         }
+        if !sensors.children.is_empty() {
+            root.push(sensors);
+        }
         Ok(root)
     }
 }
 
-fn defaults() -> Element {
+/// The contact classes: `static`, `object`, `robot` and its `pad`.
+pub fn defaults() -> Element {
     Element::new("default")
         .child(
             Element::new("default").attr("class", "static").child(
@@ -390,10 +402,11 @@ fn defaults() -> Element {
                 .child(
                     Element::new("default").attr("class", "pad").child(
                         Element::new("geom")
-                            .comment("elastomer fingertip pads: grippy, soft, twist-resistant")
+                            .comment("elastomer fingertip pads: grippy, twist-resistant, stiff enough that a 58 g egg squeezed at the servo's 58.8 N limit sinks in by about 0.2 mm")
                             .attr("condim", "6")
                             .attr("friction", "1.2 0.005 0.0005")
-                            .attr("solref", "0.01 1")
+                            .attr("solref", "0.006 1")
+                            .attr("solimp", "0.95 0.99 0.001")
                             .attr("priority", "1")
                             .attr("rgba", "0.15 0.15 0.18 1"),
                     ),

@@ -1,7 +1,5 @@
 //! The running twin: a compiled MuJoCo model, its data, and named handles into both.
 
-use std::sync::Arc;
-
 use mujoco_rs::prelude::*;
 
 use crate::error::{Result, SimError};
@@ -16,6 +14,10 @@ pub const JOINT_NAMES: [&str; 6] = [
     "wrist_roll",
     "gripper",
 ];
+
+/// MuJoCo data owning its model (the twin may switch model options, such as sensor
+/// evaluation, between steps).
+pub type TwinData = MjData<Box<MjModel>>;
 
 /// Which arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -58,8 +60,10 @@ struct ArmHandle {
 
 /// A compiled scene with its state. Stepping, commands and kinematics go through here.
 pub struct Twin {
-    data: MjData<Arc<MjModel>>,
+    data: TwinData,
     arms: Vec<ArmHandle>,
+    /// Joint couplings `qpos[follower] = c0 + c1 * qpos[leader]` (the mimicking finger).
+    couplings: Vec<(usize, usize, f64, f64)>,
     mjcf: String,
 }
 
@@ -121,8 +125,11 @@ impl Twin {
 
     /// Compiles an MJCF document (arms are found by their joint names).
     pub fn from_mjcf(mjcf: &str) -> Result<Self> {
-        let model = MjModel::from_xml_string(mjcf).map_err(|e| SimError::Compile(e.to_string()))?;
-        let model = Arc::new(model);
+        let mut model =
+            MjModel::from_xml_string(mjcf).map_err(|e| SimError::Compile(e.to_string()))?;
+        // sensors are evaluated only on the steps that sample them (`step_sensing`)
+        model.opt_mut().disableflags |= MjtDisableBit::mjDSBL_SENSOR as i32;
+        let model = Box::new(model);
         let mut arms = vec![];
         for side in Side::BOTH {
             let probe = format!("{}_{}", side.name(), JOINT_NAMES[0]);
@@ -131,10 +138,24 @@ impl Twin {
             }
             arms.push(arm_handle(&model, side)?);
         }
+        let mut couplings = vec![];
+        for e in 0..model.ffi().neq as usize {
+            if model.eq_type()[e] == MjtEq::mjEQ_JOINT {
+                let (j1, j2) = (model.eq_obj1id()[e] as usize, model.eq_obj2id()[e] as usize);
+                let c = model.eq_data()[e];
+                couplings.push((
+                    model.jnt_qposadr()[j1] as usize,
+                    model.jnt_qposadr()[j2] as usize,
+                    c[0],
+                    c[1],
+                ));
+            }
+        }
         let data = MjData::new(model);
         let mut twin = Twin {
             data,
             arms,
+            couplings,
             mjcf: mjcf.to_string(),
         };
         twin.data.forward();
@@ -150,11 +171,11 @@ impl Twin {
         self.data.model()
     }
 
-    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+    pub fn data(&self) -> &TwinData {
         &self.data
     }
 
-    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+    pub fn data_mut(&mut self) -> &mut TwinData {
         &mut self.data
     }
 
@@ -189,9 +210,37 @@ impl Twin {
             })
     }
 
-    /// Advances the physics by one timestep.
+    /// Fails if MuJoCo has met a diverging state (it then resets the data and counts a
+    /// `mjWARN_BADQACC` warning): the physics is unstable for these settings.
+    pub fn check_stable(&self) -> Result<()> {
+        let w = &self.data.warning()[MjtWarning::mjWARN_BADQACC as usize];
+        if w.number > 0 {
+            return Err(SimError::Invalid {
+                what: "physics".into(),
+                message: format!(
+                    "the simulation diverged {} time(s) (last at DOF {}): reduce the timestep or the forces",
+                    w.number, w.lastinfo
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Advances the physics by one timestep. Sensors (the tactile skins) are not
+    /// evaluated: see [`Twin::step_sensing`].
     pub fn step(&mut self) {
         self.data.step();
+    }
+
+    /// Advances one timestep with MuJoCo's sensors evaluated during it (their
+    /// `sensordata` then describes the state the step started from, like the
+    /// contacts). Sensors are off on other steps: they cost time and only the
+    /// samplers read them.
+    pub fn step_sensing(&mut self) {
+        let flags = &mut self.data.model_opt_mut().disableflags;
+        *flags &= !(MjtDisableBit::mjDSBL_SENSOR as i32);
+        self.data.step();
+        self.data.model_opt_mut().disableflags |= MjtDisableBit::mjDSBL_SENSOR as i32;
     }
 
     /// Advances the physics by `n` timesteps.
@@ -260,13 +309,16 @@ impl Twin {
     }
 
     /// Places one arm at joint positions (joint units) at rest, sets its targets to
-    /// match, and recomputes kinematics. Mimicking joints follow on the next step.
+    /// match, and recomputes kinematics. Mimicking joints are placed with their leader.
     pub fn set_joint_positions(&mut self, side: Side, q: [f64; 6]) -> Result<()> {
         let arm = self.arm(side)?.clone();
         {
             let qpos = self.data.qpos_mut();
             for i in 0..6 {
                 qpos[arm.qpos_adr[i]] = q[i];
+            }
+            for &(follower, leader, c0, c1) in &self.couplings {
+                qpos[follower] = c0 + c1 * qpos[leader];
             }
         }
         {
@@ -302,6 +354,14 @@ impl Twin {
     /// Id of a named model element, with an error that lists the known names.
     pub fn id(&self, kind: MjtObjBase, name: &str) -> Result<usize> {
         object_id(self.model(), kind, name)
+    }
+
+    /// Recomputes everything at the current state, sensors included, without
+    /// advancing time.
+    pub fn forward_sensing(&mut self) {
+        self.data.model_opt_mut().disableflags &= !(MjtDisableBit::mjDSBL_SENSOR as i32);
+        self.data.forward();
+        self.data.model_opt_mut().disableflags |= MjtDisableBit::mjDSBL_SENSOR as i32;
     }
 
     /// Recomputes positions, velocities and forces without advancing time.

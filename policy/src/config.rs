@@ -1,0 +1,402 @@
+//! Model configuration, saved as the `model` key of a checkpoint's `model.json`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PolicyError, Result};
+use crate::observation::{ARM_DOF, ARMS, CHUNK_LEN, TACTILE_ARM, arm_dof_mask};
+
+/// Which of the paper's three models a network is. Baseline and student share one
+/// architecture (no tactile input); the teacher adds the dual tactile encoder and
+/// the tactile columns of the state projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyKind {
+    /// Plain flow matching on demonstrations, no tactile input (θ0 of SA-RWFM).
+    Baseline,
+    /// SA-RWFM teacher: tactile-conditioned, reward-weighted.
+    Teacher,
+    /// Tactile-distilled student: the baseline's architecture, teacher-initialised.
+    Student,
+}
+
+impl PolicyKind {
+    /// Whether this kind reads tactile maps.
+    pub fn uses_tactile(self) -> bool {
+        self == Self::Teacher
+    }
+}
+
+/// How the observation encoder sees the scene (the VLM's place in SmolVLA).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObsMode {
+    /// Joint state and object pose through an MLP: a fast stand-in for vision.
+    State,
+    /// A small CNN over low-resolution camera frames.
+    Images,
+}
+
+/// One task the policy knows: its name and which action values it trains on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Scenario name (`egg`, `jar`, `waffles`).
+    pub name: String,
+    /// Degree-of-freedom mask, `action_dim` values of 0 or 1 (the paper's
+    /// `m_{i,j}`). Masked values do not enter the loss, and at inference the policy
+    /// holds them at the current joint state.
+    pub dof_mask: Vec<f32>,
+}
+
+/// Mean/std normalisation of the model's inputs and outputs. The network works on
+/// `(x - mean) / std`; actions come back in the original units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalization {
+    /// Joint state mean, `state_dim` values (degrees, gripper 0..100).
+    pub state_mean: Vec<f32>,
+    /// Joint state standard deviation, `state_dim` values (> 0).
+    pub state_std: Vec<f32>,
+    /// Action mean, `action_dim` values.
+    pub action_mean: Vec<f32>,
+    /// Action standard deviation, `action_dim` values (> 0).
+    pub action_std: Vec<f32>,
+    /// Object pose mean, `object_dim` values.
+    pub object_mean: Vec<f32>,
+    /// Object pose standard deviation, `object_dim` values (> 0).
+    pub object_std: Vec<f32>,
+    /// Tactile scale (N): maps are divided by it before the encoder. The paper uses
+    /// a dataset-level 99th percentile; the default is the sensor's 9 N saturation.
+    pub tactile_scale_n: f32,
+}
+
+impl Normalization {
+    /// Defaults for SO-101 joint values: angles mean 0°, std 90°; grippers mean 50,
+    /// std 50 (so 0..100 maps to −1..1); objects mean 0, std 1.
+    pub fn so101(state_dim: usize, action_dim: usize, object_dim: usize) -> Self {
+        let joint = |n: usize| -> (Vec<f32>, Vec<f32>) {
+            (0..n)
+                .map(|j| {
+                    if j % ARM_DOF == ARM_DOF - 1 {
+                        (50.0, 50.0)
+                    } else {
+                        (0.0, 90.0)
+                    }
+                })
+                .unzip()
+        };
+        let (state_mean, state_std) = joint(state_dim);
+        let (action_mean, action_std) = joint(action_dim);
+        Self {
+            state_mean,
+            state_std,
+            action_mean,
+            action_std,
+            object_mean: vec![0.0; object_dim],
+            object_std: vec![1.0; object_dim],
+            tactile_scale_n: 9.0,
+        }
+    }
+
+    /// Identity normalisation (mean 0, std 1), for synthetic tests.
+    pub fn identity(state_dim: usize, action_dim: usize, object_dim: usize) -> Self {
+        Self {
+            state_mean: vec![0.0; state_dim],
+            state_std: vec![1.0; state_dim],
+            action_mean: vec![0.0; action_dim],
+            action_std: vec![1.0; action_dim],
+            object_mean: vec![0.0; object_dim],
+            object_std: vec![1.0; object_dim],
+            tactile_scale_n: 1.0,
+        }
+    }
+}
+
+/// Per-dimension mean and standard deviation of `rows` (each of length `dim`),
+/// with the std floored at `min_std`: for fitting [`Normalization`] to a data set.
+pub fn fit_mean_std(rows: &[&[f32]], dim: usize, min_std: f32) -> Result<(Vec<f32>, Vec<f32>)> {
+    if rows.is_empty() {
+        return Err(PolicyError::bad_input("rows", "no rows to fit"));
+    }
+    let mut mean = vec![0.0f64; dim];
+    for (i, r) in rows.iter().enumerate() {
+        if r.len() != dim {
+            return Err(PolicyError::bad_input(
+                format!("rows[{i}]"),
+                format!("{} values, expected {dim}", r.len()),
+            ));
+        }
+        for (m, &x) in mean.iter_mut().zip(r.iter()) {
+            *m += f64::from(x);
+        }
+    }
+    let n = rows.len() as f64;
+    mean.iter_mut().for_each(|m| *m /= n);
+    let mut var = vec![0.0f64; dim];
+    for r in rows {
+        for ((v, &x), m) in var.iter_mut().zip(r.iter()).zip(&mean) {
+            *v += (f64::from(x) - m).powi(2);
+        }
+    }
+    let std = var
+        .iter()
+        .map(|v| ((v / n).sqrt() as f32).max(min_std))
+        .collect();
+    Ok((mean.iter().map(|&m| m as f32).collect(), std))
+}
+
+/// The flow-matching policy's architecture and input conventions.
+///
+/// Sizes: the state projection is `W ∈ R^{proj_dim × (arm_dof [+ tactile_dim])}`
+/// (32 × 134 for the teacher, 32 × 6 for baseline and student, as in the paper),
+/// applied per arm; the velocity network is a FiLM-conditioned residual MLP over the
+/// flattened chunk (`chunk_len · action_dim` = 600 values).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Baseline, teacher or student.
+    pub kind: PolicyKind,
+    /// Observation encoder mode.
+    pub obs_mode: ObsMode,
+    /// Arms (2); the state is `arms · arm_dof` values.
+    pub arms: usize,
+    /// Joints per arm (6): the paper's `d_a`, the proprio columns of `W_T`.
+    pub arm_dof: usize,
+    /// Which arm carries the tactile pads (1 = right); its state token gets the
+    /// tactile embedding, the other arms' get zeros.
+    pub tactile_arm: usize,
+    /// Action values per step (12).
+    pub action_dim: usize,
+    /// Steps per chunk, the paper's `K` (50).
+    pub chunk_len: usize,
+    /// Object pose values in `state` mode (7: position m, quaternion wxyz).
+    pub object_dim: usize,
+    /// Camera names in `images` mode, in input order.
+    pub cameras: Vec<String>,
+    /// Image height fed to the CNN (px, a multiple of 8).
+    pub image_height: usize,
+    /// Image width fed to the CNN (px, a multiple of 8).
+    pub image_width: usize,
+    /// Tasks, by index.
+    pub tasks: Vec<TaskConfig>,
+    /// Task embedding width.
+    pub task_dim: usize,
+    /// Observation feature width.
+    pub obs_dim: usize,
+    /// State projection output width (32, SmolVLA's `max_state_dim`).
+    pub proj_dim: usize,
+    /// Tactile embedding width `f` (128).
+    pub tactile_dim: usize,
+    /// Context width (the conditioning vector of the velocity network).
+    pub ctx_dim: usize,
+    /// Velocity network width.
+    pub hidden_dim: usize,
+    /// Residual blocks in the velocity network.
+    pub blocks: usize,
+    /// Hidden-layer expansion of each block's MLP.
+    pub mlp_ratio: usize,
+    /// Sinusoidal flow-time embedding width (even).
+    pub time_dim: usize,
+    /// Euler steps per sampled chunk (10).
+    pub euler_steps: usize,
+    /// Input and output normalisation.
+    pub norm: Normalization,
+}
+
+impl ModelConfig {
+    /// The default bimanual SO-101 model of a kind and observation mode: K = 50,
+    /// 12-D actions, three tasks (`egg` bimanual; `jar`, `waffles` right arm only;
+    /// sorted as the scenarios folder lists them).
+    pub fn so101(kind: PolicyKind, obs_mode: ObsMode) -> Self {
+        let right = arm_dof_mask(false, true).to_vec();
+        let both = arm_dof_mask(true, true).to_vec();
+        let task = |name: &str, m: &Vec<f32>| TaskConfig {
+            name: name.to_string(),
+            dof_mask: m.clone(),
+        };
+        let object_dim = 7;
+        Self {
+            kind,
+            obs_mode,
+            arms: ARMS,
+            arm_dof: ARM_DOF,
+            tactile_arm: TACTILE_ARM,
+            action_dim: ARMS * ARM_DOF,
+            chunk_len: CHUNK_LEN,
+            object_dim,
+            cameras: vec!["top".into(), "wrist_left".into(), "wrist_right".into()],
+            image_height: 48,
+            image_width: 64,
+            tasks: vec![
+                task("egg", &both),
+                task("jar", &right),
+                task("waffles", &right),
+            ],
+            task_dim: 32,
+            obs_dim: 128,
+            proj_dim: 32,
+            tactile_dim: 128,
+            ctx_dim: 256,
+            hidden_dim: 256,
+            blocks: 3,
+            mlp_ratio: 2,
+            time_dim: 64,
+            euler_steps: 10,
+            norm: Normalization::so101(ARMS * ARM_DOF, ARMS * ARM_DOF, object_dim),
+        }
+    }
+
+    /// Joint state values (`arms · arm_dof`).
+    pub fn state_dim(&self) -> usize {
+        self.arms * self.arm_dof
+    }
+
+    /// Values in one flattened chunk (`chunk_len · action_dim`).
+    pub fn chunk_values(&self) -> usize {
+        self.chunk_len * self.action_dim
+    }
+
+    /// Input width of the state projection: `arm_dof`, plus `tactile_dim` for the
+    /// teacher (the paper's 6 + 128 = 134).
+    pub fn state_proj_in(&self) -> usize {
+        self.arm_dof
+            + if self.kind.uses_tactile() {
+                self.tactile_dim
+            } else {
+                0
+            }
+    }
+
+    /// The task index of a scenario name.
+    pub fn task_index(&self, name: &str) -> Option<usize> {
+        self.tasks.iter().position(|t| t.name == name)
+    }
+
+    /// Checks sizes and normalisation lengths; errors name the key.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("model.arms", self.arms),
+            ("model.arm_dof", self.arm_dof),
+            ("model.action_dim", self.action_dim),
+            ("model.chunk_len", self.chunk_len),
+            ("model.task_dim", self.task_dim),
+            ("model.obs_dim", self.obs_dim),
+            ("model.proj_dim", self.proj_dim),
+            ("model.tactile_dim", self.tactile_dim),
+            ("model.ctx_dim", self.ctx_dim),
+            ("model.hidden_dim", self.hidden_dim),
+            ("model.mlp_ratio", self.mlp_ratio),
+            ("model.time_dim", self.time_dim),
+            ("model.euler_steps", self.euler_steps),
+        ];
+        for (key, v) in positive {
+            if v == 0 {
+                return Err(PolicyError::bad_config(key, "must be at least 1"));
+            }
+        }
+        if !self.time_dim.is_multiple_of(2) {
+            return Err(PolicyError::bad_config("model.time_dim", "must be even"));
+        }
+        if self.tactile_arm >= self.arms {
+            return Err(PolicyError::bad_config(
+                "model.tactile_arm",
+                format!("{} but there are {} arms", self.tactile_arm, self.arms),
+            ));
+        }
+        if self.tasks.is_empty() {
+            return Err(PolicyError::bad_config(
+                "model.tasks",
+                "needs at least one task",
+            ));
+        }
+        for (i, t) in self.tasks.iter().enumerate() {
+            if t.dof_mask.len() != self.action_dim {
+                return Err(PolicyError::bad_config(
+                    format!("model.tasks[{i}].dof_mask"),
+                    format!(
+                        "{} values, expected action_dim = {}",
+                        t.dof_mask.len(),
+                        self.action_dim
+                    ),
+                ));
+            }
+            if t.dof_mask.iter().any(|&m| m != 0.0 && m != 1.0)
+                || t.dof_mask.iter().all(|&m| m == 0.0)
+            {
+                return Err(PolicyError::bad_config(
+                    format!("model.tasks[{i}].dof_mask"),
+                    "values must be 0 or 1, at least one 1",
+                ));
+            }
+        }
+        if self.obs_mode == ObsMode::Images {
+            if self.cameras.is_empty() {
+                return Err(PolicyError::bad_config(
+                    "model.cameras",
+                    "images mode needs a camera",
+                ));
+            }
+            // three stride-2 convolutions; candle's conv2d backward pads rows and
+            // columns alike, so both sides must stay even through them
+            for (key, v) in [
+                ("model.image_height", self.image_height),
+                ("model.image_width", self.image_width),
+            ] {
+                if v == 0 || !v.is_multiple_of(8) {
+                    return Err(PolicyError::bad_config(
+                        key,
+                        format!("{v} px: must be a positive multiple of 8"),
+                    ));
+                }
+            }
+        }
+        let n = &self.norm;
+        let lens = [
+            (
+                "model.norm.state_mean",
+                n.state_mean.len(),
+                self.state_dim(),
+            ),
+            ("model.norm.state_std", n.state_std.len(), self.state_dim()),
+            (
+                "model.norm.action_mean",
+                n.action_mean.len(),
+                self.action_dim,
+            ),
+            ("model.norm.action_std", n.action_std.len(), self.action_dim),
+            (
+                "model.norm.object_mean",
+                n.object_mean.len(),
+                self.object_dim,
+            ),
+            ("model.norm.object_std", n.object_std.len(), self.object_dim),
+        ];
+        for (key, got, want) in lens {
+            if got != want {
+                return Err(PolicyError::bad_config(
+                    key,
+                    format!("{got} values, expected {want}"),
+                ));
+            }
+        }
+        for (key, v) in [
+            ("model.norm.state_std", &n.state_std),
+            ("model.norm.action_std", &n.action_std),
+            ("model.norm.object_std", &n.object_std),
+        ] {
+            if v.iter().any(|&s| !(s > 0.0) || !s.is_finite()) {
+                return Err(PolicyError::bad_config(
+                    key,
+                    "standard deviations must be finite and > 0",
+                ));
+            }
+        }
+        if !(n.tactile_scale_n > 0.0) || !n.tactile_scale_n.is_finite() {
+            return Err(PolicyError::bad_config(
+                "model.norm.tactile_scale_n",
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,300 @@
+//! Tactile distillation (the paper's §Tactile Distillation) and the teacher's
+//! initialisation from the baseline.
+//!
+//! * Stage 1 — [`teacher_targets`]: teacher action chunks for training samples,
+//!   cached on disk with [`TeacherTargets::save`] / [`TeacherTargets::load`].
+//! * Stage 2 — [`student_from_teacher`]: every teacher tensor but the tactile
+//!   encoder copied; `W_S = W_T[:, :arm_dof]`, `b_S = b_T`.
+//! * Stage 3 — [`blend_targets`] with [`ALPHA_D`] = 0.5 for training and
+//!   [`ALPHA_D_VALIDATION`] = 0 for validation; [`crate::Trainer::distill_step`].
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor};
+
+use crate::batch::ObsTensors;
+use crate::config::PolicyKind;
+use crate::error::{PolicyError, Result};
+use crate::model::{FlowModel, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use crate::params::ParamStore;
+use crate::rng::SeededRng;
+
+/// The paper's blending coefficient `α_d` for training.
+pub const ALPHA_D: f64 = 0.5;
+/// `α_d` for validation: the demonstrations alone, comparable with non-distilled
+/// baselines.
+pub const ALPHA_D_VALIDATION: f64 = 0.0;
+
+/// The blended target `ã = (1 − α_d)·a^GT + α_d·â^T` (the paper's Eq.
+/// `blended_target`), `[B, K, A]` in raw units (blending commutes with the
+/// normalisation, an affine map).
+pub fn blend_targets(demo: &Tensor, teacher: &Tensor, alpha_d: f64) -> Result<Tensor> {
+    if !(0.0..=1.0).contains(&alpha_d) {
+        return Err(PolicyError::bad_input(
+            "alpha_d",
+            format!("{alpha_d} is outside [0, 1]"),
+        ));
+    }
+    if demo.dims() != teacher.dims() {
+        return Err(PolicyError::bad_input(
+            "teacher_actions",
+            format!(
+                "shape {:?}, demonstrations have {:?}",
+                teacher.dims(),
+                demo.dims()
+            ),
+        ));
+    }
+    if alpha_d == 0.0 {
+        return Ok(demo.clone());
+    }
+    Ok(((demo * (1.0 - alpha_d))? + (teacher * alpha_d)?)?)
+}
+
+/// Stage 1: teacher chunks `[B, K, A]` (raw units) for a batch of observations,
+/// `euler_steps` Euler steps from noise drawn with `rng` (Eq. `teacher_pred`).
+pub fn teacher_targets(
+    teacher: &FlowModel,
+    obs: &ObsTensors,
+    rng: &mut SeededRng,
+) -> Result<Tensor> {
+    if teacher.config().kind != PolicyKind::Teacher {
+        return Err(PolicyError::bad_input(
+            "teacher",
+            "Stage 1 needs a teacher model",
+        ));
+    }
+    let cfg = teacher.config();
+    let b = obs.len();
+    let noise = Tensor::from_vec(
+        rng.normal_vec(b * cfg.chunk_values()),
+        (b, cfg.chunk_values()),
+        teacher.device(),
+    )?;
+    teacher.sample(obs, &noise, cfg.euler_steps)
+}
+
+/// Cached Stage 1 targets: a safetensors file with `teacher_actions` `[N, K, A]`
+/// (f32, raw units) and `sample_index` `[N]` (u32, the data set sample of each row).
+#[derive(Debug, Clone)]
+pub struct TeacherTargets {
+    /// Data set sample index of each row.
+    pub sample_index: Vec<u32>,
+    /// Teacher chunks `[N, K, A]`.
+    pub actions: Tensor,
+}
+
+/// Tensor names in a teacher-target cache.
+pub const TARGETS_ACTIONS: &str = "teacher_actions";
+/// See [`TARGETS_ACTIONS`].
+pub const TARGETS_INDEX: &str = "sample_index";
+
+impl TeacherTargets {
+    /// Stacks per-batch targets (in order) with their sample indices.
+    pub fn from_batches(parts: &[(Vec<u32>, Tensor)]) -> Result<Self> {
+        let mut sample_index = Vec::new();
+        let mut acts = Vec::new();
+        for (idx, t) in parts {
+            if t.dim(0)? != idx.len() {
+                return Err(PolicyError::bad_input(
+                    "teacher_targets",
+                    format!("{} indices for {} chunks", idx.len(), t.dim(0)?),
+                ));
+            }
+            sample_index.extend_from_slice(idx);
+            acts.push(t.clone());
+        }
+        if acts.is_empty() {
+            return Err(PolicyError::bad_input("teacher_targets", "no batch"));
+        }
+        Ok(Self {
+            sample_index,
+            actions: Tensor::cat(&acts, 0)?,
+        })
+    }
+
+    /// Rows held.
+    pub fn len(&self) -> usize {
+        self.sample_index.len()
+    }
+
+    /// Whether no row is held.
+    pub fn is_empty(&self) -> bool {
+        self.sample_index.is_empty()
+    }
+
+    /// The rows of data set samples `indices`, `[len, K, A]` (errors name a sample
+    /// the cache lacks).
+    pub fn select(&self, indices: &[u32]) -> Result<Tensor> {
+        let pos: HashMap<u32, usize> = self
+            .sample_index
+            .iter()
+            .enumerate()
+            .map(|(i, &s)| (s, i))
+            .collect();
+        let rows = indices
+            .iter()
+            .map(|s| {
+                pos.get(s).map(|&i| i as u32).ok_or_else(|| {
+                    PolicyError::bad_input(
+                        format!("sample_index {s}"),
+                        "not in the teacher-target cache",
+                    )
+                })
+            })
+            .collect::<Result<Vec<u32>>>()?;
+        let idx = Tensor::from_vec(rows, indices.len(), self.actions.device())?;
+        Ok(self.actions.index_select(&idx, 0)?)
+    }
+
+    /// Writes the cache.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let n = self.sample_index.len();
+        let mut map = HashMap::new();
+        map.insert(TARGETS_ACTIONS.to_string(), self.actions.clone());
+        map.insert(
+            TARGETS_INDEX.to_string(),
+            Tensor::from_vec(self.sample_index.clone(), n, self.actions.device())?,
+        );
+        crate::checkpoint::save_tensors_atomic(&map, path)
+    }
+
+    /// Reads a cache for chunks of `chunk_len × action_dim`; errors name the missing
+    /// or misshapen tensor.
+    pub fn load(path: &Path, chunk_len: usize, action_dim: usize) -> Result<Self> {
+        let map = candle_core::safetensors::load(path, &Device::Cpu).map_err(|source| {
+            PolicyError::Safetensors {
+                path: path.to_path_buf(),
+                source,
+            }
+        })?;
+        let get = |name: &str| {
+            map.get(name).ok_or_else(|| PolicyError::MissingTensor {
+                file: path.to_path_buf(),
+                name: name.to_string(),
+                expected: vec![],
+            })
+        };
+        let actions = get(TARGETS_ACTIONS)?;
+        let index = get(TARGETS_INDEX)?;
+        let n = index.dims().first().copied().unwrap_or(0);
+        if index.rank() != 1 || index.dtype() != DType::U32 {
+            return Err(PolicyError::ShapeMismatch {
+                file: path.to_path_buf(),
+                name: TARGETS_INDEX.into(),
+                expected: vec![n],
+                found: index.dims().to_vec(),
+            });
+        }
+        if actions.dims() != [n, chunk_len, action_dim] || actions.dtype() != DType::F32 {
+            return Err(PolicyError::ShapeMismatch {
+                file: path.to_path_buf(),
+                name: TARGETS_ACTIONS.into(),
+                expected: vec![n, chunk_len, action_dim],
+                found: actions.dims().to_vec(),
+            });
+        }
+        Ok(Self {
+            sample_index: index.to_vec1::<u32>()?,
+            actions: actions.clone(),
+        })
+    }
+}
+
+/// What an initialisation copied.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct InitReport {
+    /// Tensors copied unchanged.
+    pub copied: Vec<String>,
+    /// Tensors copied as a column block (the state projection).
+    pub sliced: Vec<String>,
+    /// Tensors left at their fresh initialisation (the tactile encoder) or dropped.
+    pub skipped: Vec<String>,
+}
+
+/// Stage 2: a student initialised from the teacher. Every teacher tensor except
+/// the tactile encoder (`tactile_encoder.*`) is copied bit for bit, and the state
+/// projection keeps its proprio columns: `W_S = W_T[:, :arm_dof]`, `b_S = b_T`.
+pub fn student_from_teacher(
+    teacher: &FlowModel,
+    teacher_params: &ParamStore,
+) -> Result<(FlowModel, ParamStore, InitReport)> {
+    let tcfg = teacher.config();
+    if tcfg.kind != PolicyKind::Teacher {
+        return Err(PolicyError::bad_input(
+            "teacher",
+            "Stage 2 needs a teacher model",
+        ));
+    }
+    let mut scfg = tcfg.clone();
+    scfg.kind = PolicyKind::Student;
+    let params = ParamStore::new(teacher_params.seed());
+    let student = FlowModel::new(&scfg, params.var_builder(teacher.device()))?;
+    let mut report = InitReport::default();
+    let mut map = HashMap::new();
+    for name in params.names() {
+        let src = teacher_params.var(&name).ok_or_else(|| {
+            PolicyError::bad_input(format!("teacher.{name}"), "the teacher has no such tensor")
+        })?;
+        let t = if name == STATE_PROJ_WEIGHT {
+            report.sliced.push(name.clone());
+            src.as_tensor().narrow(1, 0, tcfg.arm_dof)?.contiguous()?
+        } else {
+            report.copied.push(name.clone());
+            src.as_tensor().copy()?
+        };
+        map.insert(name, t);
+    }
+    report.skipped = teacher_params
+        .names()
+        .into_iter()
+        .filter(|n| n.starts_with(TACTILE_PREFIX))
+        .collect();
+    params.assign(&map, Path::new("<teacher>"))?;
+    Ok((student, params, report))
+}
+
+/// The teacher's initialisation from the baseline (before SA-RWFM): every baseline
+/// tensor copied; `W_T = [W_baseline | 0]`, `b_T = b_baseline` (so the fresh teacher
+/// ignores touch and acts exactly as the baseline); the tactile encoder drawn fresh
+/// from `seed`. Also returns θ0 for the [`crate::sarwfm::Anchor`]: the baseline's
+/// tensors (the anchor compares `W_T[:, :arm_dof]` with the baseline's `W`).
+pub fn teacher_from_baseline(
+    baseline: &FlowModel,
+    baseline_params: &ParamStore,
+    seed: u64,
+) -> Result<(FlowModel, ParamStore, BTreeMap<String, Tensor>)> {
+    let bcfg = baseline.config();
+    if bcfg.kind == PolicyKind::Teacher {
+        return Err(PolicyError::bad_input("baseline", "already a teacher"));
+    }
+    let mut tcfg = bcfg.clone();
+    tcfg.kind = PolicyKind::Teacher;
+    let params = ParamStore::new(seed);
+    let teacher = FlowModel::new(&tcfg, params.var_builder(baseline.device()))?;
+    let reference = baseline_params.snapshot()?;
+    let mut map = HashMap::new();
+    for (name, var) in params.vars() {
+        let t = if name.starts_with(TACTILE_PREFIX) {
+            var.as_tensor().copy()?
+        } else {
+            let src = reference.get(&name).ok_or_else(|| {
+                PolicyError::bad_input(
+                    format!("baseline.{name}"),
+                    "the baseline has no such tensor",
+                )
+            })?;
+            if name == STATE_PROJ_WEIGHT {
+                let (rows, cols) = var.dims2()?;
+                let zeros = Tensor::zeros((rows, cols - bcfg.arm_dof), DType::F32, src.device())?;
+                Tensor::cat(&[src, &zeros], 1)?
+            } else {
+                src.copy()?
+            }
+        };
+        map.insert(name, t);
+    }
+    params.assign(&map, Path::new("<baseline>"))?;
+    Ok((teacher, params, reference))
+}

@@ -1,0 +1,104 @@
+//! [`FlowPolicy`]: a trained [`FlowModel`] behind the [`Policy`] trait.
+
+use std::path::Path;
+
+use candle_core::Tensor;
+
+use crate::batch::ObsTensors;
+use crate::checkpoint;
+use crate::error::Result;
+use crate::model::FlowModel;
+use crate::observation::{ActionChunk, InputSpec, Observation};
+use crate::params::ParamStore;
+use crate::policy::{Policy, check_inputs};
+use crate::rng::SeededRng;
+
+/// Samples one chunk per call: noise from a seeded generator, `euler_steps` Euler
+/// steps, actions in raw units. Action values the task's DoF mask leaves out (the
+/// idle left arm of a single-arm task) are held at the current joint state.
+/// [`Policy::reset`] rewinds the generator, so every episode with the same
+/// observations gives the same actions.
+#[derive(Debug)]
+pub struct FlowPolicy {
+    model: FlowModel,
+    _params: ParamStore,
+    seed: u64,
+    rng: SeededRng,
+    euler_steps: usize,
+}
+
+impl FlowPolicy {
+    /// A policy around a model (the store keeps its weights alive).
+    pub fn new(model: FlowModel, params: ParamStore, seed: u64) -> Self {
+        let euler_steps = model.config().euler_steps;
+        Self {
+            model,
+            _params: params,
+            seed,
+            rng: SeededRng::new(seed),
+            euler_steps,
+        }
+    }
+
+    /// Loads a checkpoint folder (`model.safetensors` + `model.json`).
+    pub fn from_checkpoint(dir: &Path, seed: u64) -> Result<Self> {
+        let (model, params, _) = checkpoint::load_model(dir)?;
+        Ok(Self::new(model, params, seed))
+    }
+
+    /// The model.
+    pub fn model(&self) -> &FlowModel {
+        &self.model
+    }
+
+    /// Sets the Euler steps per chunk (default: the config's, 10).
+    pub fn set_euler_steps(&mut self, steps: usize) {
+        self.euler_steps = steps.max(1);
+    }
+
+    /// Sets the noise seed (takes effect now and at every reset).
+    pub fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.rng = SeededRng::new(seed);
+    }
+}
+
+impl Policy for FlowPolicy {
+    fn inputs(&self) -> InputSpec {
+        self.model.inputs()
+    }
+
+    fn chunk_shape(&self) -> (usize, usize) {
+        let c = self.model.config();
+        (c.chunk_len, c.action_dim)
+    }
+
+    fn act(&mut self, obs: &Observation) -> Result<ActionChunk> {
+        check_inputs(self.inputs(), obs)?;
+        let cfg = self.model.config();
+        let t = ObsTensors::from_observations(&[obs], cfg, self.model.device())?;
+        let n = cfg.chunk_values();
+        let noise = Tensor::from_vec(self.rng.normal_vec(n), (1, n), self.model.device())?;
+        let chunk = self.model.sample(&t, &noise, self.euler_steps)?;
+        let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
+        let mask = &cfg.tasks[obs.task_index].dof_mask;
+        if obs.joint_state.len() == cfg.action_dim {
+            for step in actions.chunks_mut(cfg.action_dim) {
+                for ((a, &m), &q) in step.iter_mut().zip(mask).zip(&obs.joint_state) {
+                    if m == 0.0 {
+                        *a = q;
+                    }
+                }
+            }
+        }
+        Ok(ActionChunk {
+            chunk_len: cfg.chunk_len,
+            action_dim: cfg.action_dim,
+            actions,
+        })
+    }
+
+    fn reset(&mut self) {
+        self.rng = SeededRng::new(self.seed);
+    }
+}

@@ -1,0 +1,261 @@
+//! The flow-matching policy network: encoders → context → velocity network.
+
+use candle_core::{Device, Module, Tensor};
+use candle_nn::{Embedding, VarBuilder};
+
+use super::layers::{Mlp2, time_embedding};
+use super::obs_encoder::ObsEncoder;
+use super::state_proj::StateProjection;
+use super::tactile_encoder::DualTactileEncoder;
+use super::velocity_net::{PreparedContext, VelocityNet};
+use crate::batch::{Batch, ObsTensors};
+use crate::config::{ModelConfig, ObsMode};
+use crate::error::{PolicyError, Result};
+use crate::observation::InputSpec;
+use crate::params::ParamStore;
+
+/// Parameter-name prefix of the tactile encoder (the tensors Stage 2 leaves out).
+pub const TACTILE_PREFIX: &str = "tactile_encoder.";
+/// Name of the state projection's weight (`W_T` or `W_S`).
+pub const STATE_PROJ_WEIGHT: &str = "state_proj.weight";
+/// Name of the state projection's bias (`b_T` or `b_S`).
+pub const STATE_PROJ_BIAS: &str = "state_proj.bias";
+
+/// Per-dimension affine maps, `[1, n]` rows.
+#[derive(Debug, Clone)]
+struct Affine {
+    mean: Tensor,
+    std: Tensor,
+}
+
+impl Affine {
+    fn new(mean: &[f32], std: &[f32], device: &Device) -> candle_core::Result<Self> {
+        Ok(Self {
+            mean: Tensor::from_slice(mean, (1, mean.len()), device)?,
+            std: Tensor::from_slice(std, (1, std.len()), device)?,
+        })
+    }
+
+    /// `(x - mean) / std` over the last dimension of `[B, n]` or `[B, K, n]`.
+    fn normalize(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.broadcast_sub(&self.mean)?.broadcast_div(&self.std)
+    }
+
+    fn denormalize(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.broadcast_mul(&self.std)?.broadcast_add(&self.mean)
+    }
+}
+
+/// The policy network.
+///
+/// Context `c = context([obs_feat; task_emb; state_tokens])` (`[B, ctx_dim]`), where
+/// `obs_feat` comes from the [`ObsEncoder`], `task_emb` from the task embedding
+/// (`task_embedding.weight` `[tasks, task_dim]`, the instruction's stand-in) and
+/// `state_tokens` from the [`StateProjection`] (fed the [`DualTactileEncoder`]'s `f`
+/// on the teacher). The [`VelocityNet`] then predicts flow velocities for chunks.
+///
+/// Flow convention (the paper's, Eq. `distill_loss`): `x_0 ~ N(0, I)` is noise at
+/// `t = 0`, the data `a` sits at `t = 1`, `x_t = t·a + (1 − t)·x_0`, and the target
+/// velocity is `a − x_0`. Sampling integrates `dx/dt = v` from 0 to 1 with Euler
+/// steps. All of it happens on normalised actions.
+#[derive(Debug, Clone)]
+pub struct FlowModel {
+    cfg: ModelConfig,
+    obs_encoder: ObsEncoder,
+    task_embedding: Embedding,
+    state_proj: StateProjection,
+    tactile_encoder: Option<DualTactileEncoder>,
+    context: Mlp2,
+    velocity: VelocityNet,
+    state_norm: Affine,
+    action_norm: Affine,
+    object_norm: Affine,
+    device: Device,
+}
+
+impl FlowModel {
+    /// Builds the model of `cfg` from `vb` (candle's `Config → new(cfg, vb)`).
+    pub fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.validate()?;
+        let device = vb.device().clone();
+        let tactile_encoder = if cfg.kind.uses_tactile() {
+            Some(DualTactileEncoder::new(
+                cfg.tactile_dim,
+                vb.pp("tactile_encoder"),
+            )?)
+        } else {
+            None
+        };
+        let ctx_in = cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim;
+        let n = &cfg.norm;
+        Ok(Self {
+            obs_encoder: ObsEncoder::new(cfg, vb.pp("obs_encoder"))?,
+            task_embedding: candle_nn::embedding(
+                cfg.tasks.len(),
+                cfg.task_dim,
+                vb.pp("task_embedding"),
+            )?,
+            state_proj: StateProjection::new(
+                cfg.arms,
+                cfg.arm_dof,
+                cfg.proj_dim,
+                cfg.tactile_arm,
+                cfg.kind.uses_tactile().then_some(cfg.tactile_dim),
+                vb.pp("state_proj"),
+            )?,
+            tactile_encoder,
+            context: Mlp2::new(ctx_in, cfg.ctx_dim, cfg.ctx_dim, vb.pp("context"))?,
+            velocity: VelocityNet::new(cfg, vb.pp("velocity"))?,
+            state_norm: Affine::new(&n.state_mean, &n.state_std, &device)?,
+            action_norm: Affine::new(&n.action_mean, &n.action_std, &device)?,
+            object_norm: Affine::new(&n.object_mean, &n.object_std, &device)?,
+            cfg: cfg.clone(),
+            device,
+        })
+    }
+
+    /// A fresh model and its parameters, initialised from `seed` (CPU).
+    pub fn init(cfg: &ModelConfig, seed: u64) -> Result<(Self, ParamStore)> {
+        let params = ParamStore::new(seed);
+        let model = Self::new(cfg, params.var_builder(&Device::Cpu))?;
+        Ok((model, params))
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+
+    /// The device the weights live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Which observation inputs this model reads.
+    pub fn inputs(&self) -> InputSpec {
+        InputSpec {
+            tactile: self.cfg.kind.uses_tactile(),
+            images: self.cfg.obs_mode == ObsMode::Images,
+            object_pose: self.cfg.obs_mode == ObsMode::State,
+        }
+    }
+
+    /// Actions `[…, action_dim]` in raw units → normalised.
+    pub fn normalize_actions(&self, a: &Tensor) -> Result<Tensor> {
+        Ok(self.action_norm.normalize(a)?)
+    }
+
+    /// Normalised actions → raw units (degrees, gripper 0..100).
+    pub fn denormalize_actions(&self, a: &Tensor) -> Result<Tensor> {
+        Ok(self.action_norm.denormalize(a)?)
+    }
+
+    /// The tactile embedding `f` `[B, tactile_dim]` of maps `[B, 2, 10, 10]` (N), or
+    /// `None` for models without a tactile encoder.
+    pub fn tactile_embedding(&self, tactile: &Tensor) -> Result<Option<Tensor>> {
+        match &self.tactile_encoder {
+            Some(enc) => {
+                let maps = (tactile / f64::from(self.cfg.norm.tactile_scale_n))?;
+                Ok(Some(enc.forward(&maps)?))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// The context `c` `[B, ctx_dim]` of a batch of observations.
+    pub fn context(&self, obs: &ObsTensors) -> Result<Tensor> {
+        obs.validate(&self.cfg)?;
+        let q = self.state_norm.normalize(&obs.state)?;
+        let obs_feat = match &self.obs_encoder {
+            ObsEncoder::State(mlp) => {
+                let pose = obs
+                    .object_pose
+                    .as_ref()
+                    .ok_or_else(|| PolicyError::bad_input("obs.object_pose", "missing"))?;
+                let p = self.object_norm.normalize(pose)?;
+                mlp.forward(&Tensor::cat(&[&q, &p], 1)?)?
+            }
+            ObsEncoder::Images(cnn) => {
+                let images = obs
+                    .images
+                    .as_ref()
+                    .ok_or_else(|| PolicyError::bad_input("obs.images", "missing"))?;
+                cnn.forward(images)?
+            }
+        };
+        let task = self.task_embedding.forward(&obs.task)?;
+        let f = match &obs.tactile {
+            Some(t) if self.tactile_encoder.is_some() => self.tactile_embedding(t)?,
+            _ => None,
+        };
+        let tokens = self.state_proj.forward(&q, f.as_ref())?;
+        Ok(self
+            .context
+            .forward(&Tensor::cat(&[&obs_feat, &task, &tokens], 1)?)?)
+    }
+
+    /// Precomputes the context's share of the velocity network.
+    pub fn prepare(&self, ctx: &Tensor) -> Result<PreparedContext> {
+        Ok(self.velocity.prepare(ctx)?)
+    }
+
+    /// Velocity `[B, K·A]` at `x_t` `[B, K·A]` (normalised) and flow times `t`
+    /// (`B` values in `[0, 1]`).
+    pub fn velocity(&self, ctx: &PreparedContext, x_t: &Tensor, t: &[f32]) -> Result<Tensor> {
+        let temb = time_embedding(t, self.velocity.time_dim(), &self.device)?;
+        Ok(self.velocity.forward(ctx, x_t, &temb)?)
+    }
+
+    /// Per-element flow-matching loss `ℓ_{i,h,j} = (v_θ(x_t, t) − (a − x_0))²`
+    /// `[B, K, A]` for the batch's targets, noise `x_0` `[B, K·A]` and times `t`.
+    pub fn fm_loss_elements(&self, batch: &Batch, noise: &Tensor, t: &[f32]) -> Result<Tensor> {
+        batch.validate(&self.cfg)?;
+        let (b, k, a) = batch.actions.dims3()?;
+        if t.len() != b || noise.dims() != [b, k * a] {
+            return Err(PolicyError::bad_input(
+                "noise",
+                format!(
+                    "{} times and noise {:?}, expected {b} and [{b}, {}]",
+                    t.len(),
+                    noise.dims(),
+                    k * a
+                ),
+            ));
+        }
+        let target = self
+            .normalize_actions(&batch.actions)?
+            .reshape((b, k * a))?;
+        let tt = Tensor::from_slice(t, (b, 1), &self.device)?;
+        let one_minus = tt.affine(-1.0, 1.0)?;
+        let x_t = (target.broadcast_mul(&tt)? + noise.broadcast_mul(&one_minus)?)?;
+        let u = (&target - noise)?;
+        let ctx = self.prepare(&self.context(&batch.obs)?)?;
+        let v = self.velocity(&ctx, &x_t, t)?;
+        Ok((v - u)?.sqr()?.reshape((b, k, a))?)
+    }
+
+    /// Samples chunks `[B, K, A]` in raw units from noise `x_0` `[B, K·A]` with
+    /// `steps` Euler steps of `dt = 1/steps` (`t = 0, dt, …, 1 − dt`).
+    pub fn sample(&self, obs: &ObsTensors, noise: &Tensor, steps: usize) -> Result<Tensor> {
+        if steps == 0 {
+            return Err(PolicyError::bad_input("steps", "at least one Euler step"));
+        }
+        let b = obs.len();
+        let (k, a) = (self.cfg.chunk_len, self.cfg.action_dim);
+        if noise.dims() != [b, k * a] {
+            return Err(PolicyError::bad_input(
+                "noise",
+                format!("shape {:?}, expected [{b}, {}]", noise.dims(), k * a),
+            ));
+        }
+        let ctx = self.prepare(&self.context(obs)?)?;
+        let dt = 1.0 / steps as f64;
+        let mut x = noise.clone();
+        for i in 0..steps {
+            let t = vec![(i as f64 * dt) as f32; b];
+            let v = self.velocity(&ctx, &x, &t)?;
+            x = (x + (v * dt)?)?;
+        }
+        self.denormalize_actions(&x.reshape((b, k, a))?)
+    }
+}

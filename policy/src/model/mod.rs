@@ -1,0 +1,11 @@
+//! The flow-matching action expert: encoders, state projection, velocity network.
+
+pub mod flow_model;
+pub mod layers;
+pub mod obs_encoder;
+pub mod state_proj;
+pub mod tactile_encoder;
+pub mod velocity_net;
+
+pub use flow_model::{FlowModel, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+pub use velocity_net::PreparedContext;

@@ -1,0 +1,306 @@
+//! Training: one optimizer step at a time, for the CLI's `train` and `distill`.
+//!
+//! * baseline — plain flow matching: [`Trainer::train_step`] with no weights;
+//! * teacher — SA-RWFM (Algorithm 1): [`Trainer::rwfm_step`], with an [`Anchor`] to
+//!   the baseline's weights ([`crate::distill::teacher_from_baseline`] makes both);
+//! * student — blended targets: [`Trainer::distill_step`].
+//!
+//! ```no_run
+//! # use haptic_policy::*;
+//! # fn batches() -> Vec<Batch> { vec![] }
+//! # fn main() -> Result<()> {
+//! let cfg = ModelConfig::so101(PolicyKind::Baseline, ObsMode::State);
+//! let (model, params) = FlowModel::init(&cfg, 0)?;
+//! let mut trainer = Trainer::new(model, params, TrainConfig::default())?;
+//! let mut log = LossCsv::create(std::path::Path::new("loss.csv"))?;
+//! for batch in batches() {
+//!     let stats = trainer.train_step(&batch, None)?;
+//!     log.write(&stats, None)?;
+//! }
+//! trainer.save(std::path::Path::new("out/baseline"))?;
+//! # Ok(()) }
+//! ```
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use candle_core::Tensor;
+use serde::{Deserialize, Serialize};
+
+use crate::batch::Batch;
+use crate::checkpoint::{self, ANCHOR_FILE, OPTIMIZER_FILE, TrainState};
+use crate::distill::blend_targets;
+use crate::error::{PolicyError, Result};
+use crate::flow_matching::{TimeSampling, draw_flow, masked_per_sample_loss};
+use crate::model::FlowModel;
+use crate::optim::{AdamW, AdamWConfig};
+use crate::params::ParamStore;
+use crate::rng::SeededRng;
+use crate::sarwfm::{
+    Anchor, RewardScores, RwfmConfig, SampleWeights, sample_weights, weighted_loss,
+};
+
+/// Training settings, saved in checkpoints.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Seed of the noise and flow-time generator (0).
+    pub seed: u64,
+    /// Optimizer settings.
+    pub optimizer: AdamWConfig,
+    /// SA-RWFM settings (used by [`Trainer::rwfm_step`] and the anchor).
+    pub rwfm: RwfmConfig,
+    /// Flow-time distribution.
+    pub time_sampling: TimeSampling,
+}
+
+/// What one step did (one CSV row of [`crate::LossCsv`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepStats {
+    /// Optimizer steps done, this one included (1 after the first).
+    pub step: u64,
+    /// `L_total = L_weighted + λ_anchor · L_anchor` (the minimised loss).
+    pub loss_total: f32,
+    /// Unweighted mean of the masked per-sample losses `L_i` (plain FM).
+    pub loss_fm: f32,
+    /// `Σ w L / Σ w` (equals `loss_fm` when all weights are 1).
+    pub loss_weighted: f32,
+    /// `L_anchor`, when an anchor is set.
+    pub loss_anchor: Option<f32>,
+    /// `α` used for the weights (0 when no rewards were given).
+    pub alpha: f64,
+    /// `λ_anchor` used (0 without anchor).
+    pub lambda_anchor: f64,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Smallest per-sample weight.
+    pub weight_min: f32,
+    /// Largest per-sample weight.
+    pub weight_max: f32,
+}
+
+/// A model, its parameters, the optimizer and the noise generator.
+#[derive(Debug)]
+pub struct Trainer {
+    model: FlowModel,
+    params: ParamStore,
+    opt: AdamW,
+    rng: SeededRng,
+    cfg: TrainConfig,
+    anchor: Option<(Anchor, BTreeMap<String, Tensor>)>,
+}
+
+impl Trainer {
+    /// A trainer at step 0.
+    pub fn new(model: FlowModel, params: ParamStore, cfg: TrainConfig) -> Result<Self> {
+        cfg.rwfm.validate()?;
+        let opt = AdamW::new(&params, cfg.optimizer.clone())?;
+        Ok(Self {
+            rng: SeededRng::new(cfg.seed),
+            model,
+            params,
+            opt,
+            cfg,
+            anchor: None,
+        })
+    }
+
+    /// Sets (or clears) the anchor reference θ0: name → tensor, e.g. the baseline's
+    /// weights (see [`Anchor`]).
+    pub fn set_anchor(&mut self, reference: Option<BTreeMap<String, Tensor>>) -> Result<()> {
+        self.anchor = match reference {
+            Some(r) => Some((Anchor::new(&self.params, &r)?, r)),
+            None => None,
+        };
+        Ok(())
+    }
+
+    /// The anchor, if set.
+    pub fn anchor(&self) -> Option<&Anchor> {
+        self.anchor.as_ref().map(|(a, _)| a)
+    }
+
+    /// Optimizer steps done.
+    pub fn step(&self) -> u64 {
+        self.opt.step_count()
+    }
+
+    /// The model being trained (it reads the live parameters).
+    pub fn model(&self) -> &FlowModel {
+        &self.model
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// Masked per-sample losses `L_i` `[B]` with fresh noise and times from `rng`.
+    fn per_sample_loss(&self, batch: &Batch, rng: &mut SeededRng) -> Result<Tensor> {
+        let cfg = self.model.config();
+        let draw = draw_flow(
+            rng,
+            batch.len(),
+            cfg.chunk_values(),
+            self.cfg.time_sampling,
+            self.model.device(),
+        )?;
+        let ell = self.model.fm_loss_elements(batch, &draw.noise, &draw.t)?;
+        masked_per_sample_loss(
+            &ell,
+            &batch.dof_mask,
+            batch.step_mask.as_ref(),
+            self.cfg.rwfm.eps,
+        )
+    }
+
+    /// One optimizer step on `L = Σ w_i L_i / Σ w_i (+ λ_anchor(step) · L_anchor)`.
+    /// `weights` are per sample (> 0); `None` means all 1, i.e. plain flow matching.
+    pub fn train_step(&mut self, batch: &Batch, weights: Option<&[f32]>) -> Result<StepStats> {
+        if batch.is_empty() {
+            return Err(PolicyError::bad_input("batch", "no sample"));
+        }
+        self.weighted_step(batch, weights, 0.0)
+    }
+
+    fn weighted_step(
+        &mut self,
+        batch: &Batch,
+        weights: Option<&[f32]>,
+        alpha: f64,
+    ) -> Result<StepStats> {
+        let step = self.opt.step_count();
+        let mut rng = self.rng.clone();
+        let per = self.per_sample_loss(batch, &mut rng)?;
+        let ones;
+        let w = match weights {
+            Some(w) => w,
+            None => {
+                ones = vec![1.0f32; batch.len()];
+                &ones
+            }
+        };
+        let l_w = weighted_loss(&per, w)?;
+        let (total, l_anchor, lambda) = match &self.anchor {
+            Some((a, _)) => {
+                let lambda = self.cfg.rwfm.lambda_at(step);
+                let la = a.loss()?;
+                (((&l_w + (&la * lambda)?)?), Some(la), lambda)
+            }
+            None => (l_w.clone(), None, 0.0),
+        };
+        let grads = total.backward()?;
+        let info = self.opt.step(&grads)?;
+        self.rng = rng;
+        let scalar = |t: &Tensor| -> Result<f32> { Ok(t.to_scalar::<f32>()?) };
+        Ok(StepStats {
+            step: self.opt.step_count(),
+            loss_total: scalar(&total)?,
+            loss_fm: per.mean_all()?.to_scalar::<f32>()?,
+            loss_weighted: scalar(&l_w)?,
+            loss_anchor: l_anchor.as_ref().map(scalar).transpose()?,
+            alpha,
+            lambda_anchor: lambda,
+            lr: info.lr,
+            grad_norm: info.grad_norm,
+            weight_min: w.iter().copied().fold(f32::INFINITY, f32::min),
+            weight_max: w.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        })
+    }
+
+    /// One SA-RWFM step (Algorithm 1): weights from the batch's chunk and episode
+    /// scores at the warm-up's current `α`, then the weighted, anchored update.
+    pub fn rwfm_step(
+        &mut self,
+        batch: &Batch,
+        scores: &RewardScores,
+    ) -> Result<(StepStats, SampleWeights)> {
+        if scores.chunk.len() != batch.len() {
+            return Err(PolicyError::bad_input(
+                "scores",
+                format!("{} scores for {} samples", scores.chunk.len(), batch.len()),
+            ));
+        }
+        let alpha = self.cfg.rwfm.alpha_at(self.step());
+        let sw = sample_weights(scores, alpha, &self.cfg.rwfm)?;
+        let stats = self.weighted_step(batch, Some(&sw.weights), alpha)?;
+        Ok((stats, sw))
+    }
+
+    /// One distillation step (Stage 3) on blended targets
+    /// `(1 − α_d)·a^GT + α_d·â^T`; `teacher_actions` `[B, K, A]` raw units.
+    pub fn distill_step(
+        &mut self,
+        batch: &Batch,
+        teacher_actions: &Tensor,
+        alpha_d: f64,
+    ) -> Result<StepStats> {
+        let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
+        self.train_step(&batch.with_actions(blended)?, None)
+    }
+
+    /// Mean masked flow-matching loss on `batch` with noise from `seed` (the same
+    /// seed gives comparable numbers across evaluations); no update. For the
+    /// distillation's validation use the demonstrations as targets (`α_d = 0`).
+    pub fn eval_loss(&self, batch: &Batch, seed: u64) -> Result<f32> {
+        let mut rng = SeededRng::new(seed);
+        let per = self.per_sample_loss(batch, &mut rng)?.detach();
+        Ok(per.mean_all()?.to_scalar::<f32>()?)
+    }
+
+    /// Saves a resumable checkpoint into `dir`: weights, config and train state
+    /// (`model.json`: step count, generator state, settings), optimizer moments and
+    /// the anchor reference.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(|e| PolicyError::io(dir, e))?;
+        self.opt.save_state(&dir.join(OPTIMIZER_FILE))?;
+        if let Some((_, reference)) = &self.anchor {
+            let map: HashMap<String, Tensor> = reference
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect();
+            checkpoint::save_tensors_atomic(&map, &dir.join(ANCHOR_FILE))?;
+        }
+        let state = TrainState {
+            step: self.opt.step_count(),
+            rng_state: self.rng.state(),
+            config: self.cfg.clone(),
+            optimizer_state: true,
+            anchor: self.anchor.is_some(),
+        };
+        checkpoint::save_model(dir, &self.model, &self.params, Some(state))
+    }
+
+    /// Resumes from a checkpoint saved by [`Trainer::save`]: same weights, optimizer
+    /// moments, step count, generator state and anchor, so the next step is the one
+    /// the saved run would have taken. A plain model checkpoint (no train state)
+    /// starts at step 0 with `TrainConfig::default()`.
+    pub fn resume(dir: &Path) -> Result<Self> {
+        let (model, params, meta) = checkpoint::load_model(dir)?;
+        let state = meta.train;
+        let cfg = state.as_ref().map(|s| s.config.clone()).unwrap_or_default();
+        let mut trainer = Self::new(model, params, cfg)?;
+        if let Some(s) = state {
+            if s.optimizer_state {
+                trainer.opt.load_state(&dir.join(OPTIMIZER_FILE), s.step)?;
+            } else {
+                trainer.opt.set_step_count(s.step);
+            }
+            trainer.rng = SeededRng::from_state(s.rng_state);
+            if s.anchor {
+                let path = dir.join(ANCHOR_FILE);
+                let map = candle_core::safetensors::load(&path, trainer.model.device())
+                    .map_err(|source| PolicyError::Safetensors { path, source })?;
+                trainer.set_anchor(Some(map.into_iter().collect()))?;
+            }
+        }
+        Ok(trainer)
+    }
+}

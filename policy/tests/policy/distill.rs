@@ -1,0 +1,267 @@
+//! Tactile distillation: teacher init from the baseline, Stage 1 cache, Stage 2
+//! copy, Stage 3 blend.
+
+use candle_core::{Device, IndexOp, Tensor};
+use haptic_policy::distill::*;
+use haptic_policy::model::{STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use haptic_policy::*;
+
+use crate::common::{flat, random_batch, tiny_cfg};
+
+/// A teacher made from a baseline and trained a few SA-RWFM steps, so that every
+/// tensor (tactile columns included) holds non-trivial values.
+fn trained_teacher() -> (FlowModel, ParamStore) {
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
+    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2).unwrap();
+    let mut trainer = Trainer::new(teacher, tparams, TrainConfig::default()).unwrap();
+    trainer.set_anchor(Some(theta0)).unwrap();
+    let batch = random_batch(trainer.model().config(), 6, 4);
+    let scores = RewardScores {
+        chunk: vec![0.0, -1.0, -3.0, 0.0, -0.5, -2.0],
+        episode: vec![2.0, 1.0, -4.0, 3.0, 2.0, -1.0],
+        group: vec![0, 1, 2, 0, 1, 2],
+    };
+    for _ in 0..3 {
+        trainer.rwfm_step(&batch, &scores).unwrap();
+    }
+    (trainer.model().clone(), trainer.params().clone())
+}
+
+#[test]
+fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
+    // give the zero-initialised output layer values, so actions depend on the weights
+    let v = bparams.var("velocity.output.weight").unwrap();
+    let t = Tensor::from_vec(
+        SeededRng::new(5).normal_vec(v.elem_count()),
+        v.shape(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    v.set(&(t * 0.05).unwrap()).unwrap();
+    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2).unwrap();
+    let w_t = tparams.var(STATE_PROJ_WEIGHT).unwrap();
+    assert_eq!(w_t.dims(), &[32, 134], "W_T ∈ R^{{32×134}}");
+    let w_b = bparams.var(STATE_PROJ_WEIGHT).unwrap();
+    assert_eq!(w_b.dims(), &[32, 6]);
+    let head = w_t.as_tensor().i((.., ..6)).unwrap().contiguous().unwrap();
+    assert_eq!(
+        head.to_vec2::<f32>().unwrap(),
+        w_b.as_tensor().to_vec2::<f32>().unwrap()
+    );
+    let tail = w_t
+        .as_tensor()
+        .i((.., 6..))
+        .unwrap()
+        .abs()
+        .unwrap()
+        .sum_all()
+        .unwrap();
+    assert_eq!(tail.to_scalar::<f32>().unwrap(), 0.0);
+    assert_eq!(theta0.len(), bparams.names().len());
+    // the fresh teacher acts as the baseline, whatever it touches
+    let batch = random_batch(&teacher.config().clone(), 4, 8);
+    let noise = Tensor::from_vec(
+        SeededRng::new(1).normal_vec(4 * bcfg.chunk_values()),
+        (4, bcfg.chunk_values()),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let at = teacher.sample(&batch.obs, &noise, 10).unwrap();
+    let ab = baseline.sample(&batch.obs, &noise, 10).unwrap();
+    let diff = (at - ab)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!(
+        diff < 1e-3,
+        "teacher and baseline differ by {diff} (degrees)"
+    );
+    // the anchor compares W_T[:, :6] with the baseline's W: zero at the start
+    let anchor = haptic_policy::sarwfm::Anchor::new(&tparams, &theta0).unwrap();
+    assert_eq!(anchor.loss().unwrap().to_scalar::<f32>().unwrap(), 0.0);
+    assert!(!anchor.names().iter().any(|n| n.starts_with(TACTILE_PREFIX)));
+}
+
+#[test]
+fn stage2_copies_everything_but_the_tactile_encoder_and_slices_w() {
+    let (teacher, tparams) = trained_teacher();
+    let (student, sparams, report) = student_from_teacher(&teacher, &tparams).unwrap();
+    assert_eq!(student.config().kind, PolicyKind::Student);
+    assert!(!student.inputs().tactile);
+    let w_t = tparams
+        .var(STATE_PROJ_WEIGHT)
+        .unwrap()
+        .as_tensor()
+        .to_vec2::<f32>()
+        .unwrap();
+    let w_s = sparams
+        .var(STATE_PROJ_WEIGHT)
+        .unwrap()
+        .as_tensor()
+        .to_vec2::<f32>()
+        .unwrap();
+    assert_eq!(w_s.len(), 32);
+    for (rs, rt) in w_s.iter().zip(&w_t) {
+        assert_eq!(rs.len(), 6);
+        let bits_s: Vec<u32> = rs.iter().map(|x| x.to_bits()).collect();
+        let bits_t: Vec<u32> = rt[..6].iter().map(|x| x.to_bits()).collect();
+        assert_eq!(bits_s, bits_t, "W_S = W_T[:, :6] bit for bit");
+    }
+    assert!(
+        w_t.iter().any(|r| r[6..].iter().any(|&x| x != 0.0)),
+        "teacher learned tactile columns"
+    );
+    let bias = |p: &ParamStore| -> Vec<u32> {
+        p.var(STATE_PROJ_BIAS)
+            .unwrap()
+            .as_tensor()
+            .to_vec1::<f32>()
+            .unwrap()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect()
+    };
+    assert_eq!(bias(&sparams), bias(&tparams), "b_S = b_T bit for bit");
+    // every other tensor identical; the tactile encoder is the only thing left out
+    let t_all = flat(&tparams);
+    let s_all = flat(&sparams);
+    for (name, vals) in &s_all {
+        if name == STATE_PROJ_WEIGHT {
+            continue;
+        }
+        let (_, tv) = t_all
+            .iter()
+            .find(|(n, _)| n == name)
+            .expect("teacher tensor");
+        let a: Vec<u32> = vals.iter().map(|x| x.to_bits()).collect();
+        let b: Vec<u32> = tv.iter().map(|x| x.to_bits()).collect();
+        assert_eq!(a, b, "{name} copied bit for bit");
+    }
+    let left_out: Vec<&String> = t_all
+        .iter()
+        .map(|(n, _)| n)
+        .filter(|n| !s_all.iter().any(|(s, _)| s == *n))
+        .collect();
+    assert!(!left_out.is_empty());
+    assert!(
+        left_out.iter().all(|n| n.starts_with(TACTILE_PREFIX)),
+        "{left_out:?}"
+    );
+    assert_eq!(report.skipped.len(), left_out.len());
+    assert_eq!(report.sliced, vec![STATE_PROJ_WEIGHT.to_string()]);
+    assert_eq!(report.copied.len() + 1, s_all.len());
+}
+
+#[test]
+fn stage1_targets_cache_round_trip_and_errors_name_the_tensor() {
+    let (teacher, _tparams) = trained_teacher();
+    let cfg = teacher.config().clone();
+    let batch = random_batch(&cfg, 5, 21);
+    let targets = teacher_targets(&teacher, &batch.obs, &mut SeededRng::new(3)).unwrap();
+    assert_eq!(targets.dims(), &[5, cfg.chunk_len, cfg.action_dim]);
+    // the same seed reproduces them
+    let again = teacher_targets(&teacher, &batch.obs, &mut SeededRng::new(3)).unwrap();
+    assert_eq!(
+        targets.to_vec3::<f32>().unwrap(),
+        again.to_vec3::<f32>().unwrap()
+    );
+    let cache =
+        TeacherTargets::from_batches(&[(vec![10, 11, 12, 13, 14], targets.clone())]).unwrap();
+    let dir = tempdir("stage1");
+    let path = dir.path().join("teacher_targets.safetensors");
+    cache.save(&path).unwrap();
+    let loaded = TeacherTargets::load(&path, cfg.chunk_len, cfg.action_dim).unwrap();
+    assert_eq!(loaded.sample_index, vec![10, 11, 12, 13, 14]);
+    let picked = loaded.select(&[13, 10]).unwrap().to_vec3::<f32>().unwrap();
+    let all = targets.to_vec3::<f32>().unwrap();
+    assert_eq!(picked, vec![all[3].clone(), all[0].clone()]);
+    let err = loaded.select(&[99]).unwrap_err().to_string();
+    assert!(err.contains("99"), "{err}");
+    // a cache for another chunk length is refused, naming the tensor
+    let err = TeacherTargets::load(&path, cfg.chunk_len + 1, cfg.action_dim)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(TARGETS_ACTIONS), "{err}");
+    // and one without the index
+    let mut m = std::collections::HashMap::new();
+    m.insert(TARGETS_ACTIONS.to_string(), targets);
+    candle_core::safetensors::save(&m, &path).unwrap();
+    let err = TeacherTargets::load(&path, cfg.chunk_len, cfg.action_dim)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(TARGETS_INDEX), "{err}");
+    // a student cannot produce Stage 1 targets
+    let (student, _sp, _r) = student_from_teacher(&teacher, &_tparams).unwrap();
+    assert!(
+        teacher_targets(
+            &student,
+            &random_batch(student.config(), 2, 1).obs,
+            &mut SeededRng::new(1)
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn stage3_blends_half_and_half_and_validates_on_demonstrations() {
+    let d = Tensor::from_vec(vec![0.0f32, 10.0, -4.0, 100.0], (1, 2, 2), &Device::Cpu).unwrap();
+    let t = Tensor::from_vec(vec![2.0f32, 20.0, 4.0, 0.0], (1, 2, 2), &Device::Cpu).unwrap();
+    let b = blend_targets(&d, &t, ALPHA_D)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    assert_eq!(b, vec![1.0, 15.0, 0.0, 50.0]);
+    let v = blend_targets(&d, &t, ALPHA_D_VALIDATION).unwrap();
+    assert_eq!(v.to_vec3::<f32>().unwrap(), d.to_vec3::<f32>().unwrap());
+    assert!(blend_targets(&d, &t, 1.5).is_err());
+
+    // a distillation step trains on the blend, and validation (α_d = 0) is the
+    // plain loss on the demonstrations
+    let (teacher, tparams) = trained_teacher();
+    let (student, sparams, _) = student_from_teacher(&teacher, &tparams).unwrap();
+    let cfg = student.config().clone();
+    let batch = random_batch(&cfg, 4, 2);
+    let teacher_batch = random_batch(teacher.config(), 4, 2);
+    let targets = teacher_targets(&teacher, &teacher_batch.obs, &mut SeededRng::new(0)).unwrap();
+    let mut trainer = Trainer::new(student, sparams, TrainConfig::default()).unwrap();
+    let val_before = trainer.eval_loss(&batch, 1).unwrap();
+    let val_again = trainer.eval_loss(&batch, 1).unwrap();
+    assert_eq!(
+        val_before, val_again,
+        "validation noise is fixed by its seed"
+    );
+    let s = trainer.distill_step(&batch, &targets, ALPHA_D).unwrap();
+    assert_eq!(s.step, 1);
+    assert!(s.loss_fm.is_finite());
+}
+
+/// A fresh folder in the system's temporary directory, removed on drop.
+pub struct TempDir(std::path::PathBuf);
+
+impl TempDir {
+    pub fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+pub fn tempdir(name: &str) -> TempDir {
+    let d = std::env::temp_dir().join(format!("haptic-policy-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    TempDir(d)
+}

@@ -1,0 +1,101 @@
+//! `FlowPolicy` and `HoldPolicy` behind the `Policy` trait.
+
+use haptic_policy::*;
+
+use crate::common::{random_obs, tiny_cfg};
+
+#[test]
+fn chunks_have_the_right_shape_and_idle_arms_hold_still() {
+    let cfg = tiny_cfg(PolicyKind::Student, ObsMode::Images);
+    let (model, params) = FlowModel::init(&cfg, 3).unwrap();
+    let mut policy = FlowPolicy::new(model, params, 0);
+    assert_eq!(
+        policy.inputs(),
+        InputSpec {
+            tactile: false,
+            images: true,
+            object_pose: false
+        }
+    );
+    assert_eq!(policy.chunk_shape(), (4, 12));
+    // jar (index 1) trains the right arm only: the left arm holds its joint state
+    let mut obs = random_obs(&cfg, &mut SeededRng::new(1), cfg.task_index("jar").unwrap());
+    obs.object_pose = None;
+    obs.tactile = None;
+    let chunk = policy.act(&obs).unwrap();
+    assert_eq!(
+        (chunk.chunk_len, chunk.action_dim, chunk.actions.len()),
+        (4, 12, 48)
+    );
+    for step in chunk.steps() {
+        assert_eq!(&step[..6], &obs.joint_state[..6]);
+        assert!(step.iter().all(|v| v.is_finite()));
+    }
+    assert_eq!(chunk.step(3).unwrap().len(), 12);
+    assert!(chunk.step(4).is_none());
+    // a missing camera is an error naming it
+    let mut no_top = obs.clone();
+    no_top
+        .images
+        .as_mut()
+        .unwrap()
+        .retain(|f| f.camera != "top");
+    let err = policy.act(&no_top).unwrap_err().to_string();
+    assert!(err.contains("`top`"), "{err}");
+}
+
+#[test]
+fn the_teacher_needs_touch_and_baseline_and_student_do_not() {
+    let tcfg = tiny_cfg(PolicyKind::Teacher, ObsMode::State);
+    let (model, params) = FlowModel::init(&tcfg, 3).unwrap();
+    let mut teacher = FlowPolicy::new(model, params, 0);
+    assert!(teacher.inputs().tactile && teacher.inputs().object_pose && !teacher.inputs().images);
+    let mut obs = random_obs(&tcfg, &mut SeededRng::new(1), 0);
+    assert!(teacher.act(&obs).is_ok());
+    obs.tactile = None;
+    let err = teacher.act(&obs).unwrap_err().to_string();
+    assert!(err.contains("tactile"), "{err}");
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (model, params) = FlowModel::init(&bcfg, 3).unwrap();
+    let mut baseline = FlowPolicy::new(model, params, 0);
+    assert!(!baseline.inputs().tactile);
+    assert!(baseline.act(&obs).is_ok());
+    // a wrong-length joint state is named
+    obs.joint_state.pop();
+    let err = baseline.act(&obs).unwrap_err().to_string();
+    assert!(err.contains("joint_state"), "{err}");
+}
+
+#[test]
+fn hold_policy_repeats_the_joint_state() {
+    let mut p = HoldPolicy {
+        chunk_len: CHUNK_LEN,
+        action_dim: BIMANUAL_DOF,
+    };
+    let q: Vec<f32> = (0..12).map(|i| i as f32).collect();
+    let c = p.act(&Observation::from_joint_state(q.clone(), 0)).unwrap();
+    assert_eq!(c.steps().count(), 50);
+    assert!(c.steps().all(|s| s == q.as_slice()));
+    assert!(
+        p.act(&Observation::from_joint_state(vec![0.0; 6], 0))
+            .is_err()
+    );
+    assert_eq!(p.inputs(), InputSpec::default());
+}
+
+#[test]
+fn default_model_sizes_follow_the_paper_shapes() {
+    let t = ModelConfig::so101(PolicyKind::Teacher, ObsMode::State);
+    let (_m, p) = FlowModel::init(&t, 0).unwrap();
+    assert_eq!(p.var("state_proj.weight").unwrap().dims(), &[32, 134]);
+    assert_eq!(
+        p.var("velocity.input.weight").unwrap().dims(),
+        &[256, 600],
+        "K = 50 × 12"
+    );
+    let s = ModelConfig::so101(PolicyKind::Student, ObsMode::State);
+    let (_m, ps) = FlowModel::init(&s, 0).unwrap();
+    assert_eq!(ps.var("state_proj.weight").unwrap().dims(), &[32, 6]);
+    assert!(p.num_params() > ps.num_params());
+    assert_eq!(t.euler_steps, 10);
+}

@@ -1,0 +1,735 @@
+//! Fingertip tactile pads: two 10×10 taxel arrays on the right gripper.
+//!
+//! # Layout
+//! Each finger pad (a URDF collision named `pad`, a box) carries a *skin*: a massless,
+//! non-colliding mesh geom whose first 100 vertices are the taxel centres on the pad's
+//! sensing face (the box face whose outward normal is the pad geom's local −x, i.e.
+//! towards the grasp), 2 mm apart. MuJoCo's native `<tactile>` sensor samples, at every
+//! vertex, how deep any geom touching the finger reaches past it (signed-distance
+//! queries) and the slip speed along the face. The taxel vertices sit 1 mm in front
+//! of the collision face ([`REACH`], the elastomer's reach); four more vertices 1 mm
+//! behind the face's corners give the mesh the volume MuJoCo needs and are ignored.
+//!
+//! Pad 0 is `right_finger_a_pad` (on the gripper body's +x side), pad 1 is
+//! `right_finger_b_pad` (−x side). Each pad rides on a stiff spring along its normal
+//! (the elastomer, [`PAD_STIFFNESS`]), so grip force grows smoothly as the fingers
+//! close past contact. Each map is the pad **as seen from the grasped object**:
+//! row 0 is the proximal edge (towards the palm), row 9 the fingertip edge; column 0
+//! is on the viewer's left. The same holds for both pads, so a centred grasp gives two
+//! maps that look alike. For the reward, pad 0 is side L and pad 1 side R.
+//!
+//! # Force model (elastomer)
+//! Taxel depth is geometry, not force. A real skin spreads load: its pressure image is
+//! wider than the geometric patch. Per frame and pad:
+//! 1. `d_ij` = depth (m) by which a touching body reaches past taxel `(i, j)`, from
+//!    the native sensor (the pad's penetration plus the reach, less the local gap);
+//! 2. `s = G * d`: the depth image convolved with a Gaussian kernel of σ = 0.8 taxel
+//!    pitch (5×5 support), the elastomer's load spreading;
+//! 3. `load_ij = F · s_ij / Σ s`, with F the normal contact force MuJoCo's solver put
+//!    on that pad geom: the taxel loads sum to the solved force by construction. When
+//!    the solver reports force but no taxel is penetrated (a touch between taxels), F
+//!    is splatted bilinearly at the contact points instead.
+//!
+//! # Transducer (the paper's sensor)
+//! `reading_ij = load_ij + noise`, noise ~ N(0, (0.02·load + 0.05 N)²) from a seeded
+//! generator; readings under the 1 N floor are 0, over 9 N they saturate at 9 N; dead
+//! taxels read 0. Frames are sampled at 120 Hz whatever the physics timestep: a frame
+//! is taken at the first physics step at or after each sample time, and if a step
+//! spans several sample times the same state is held for each.
+//!
+//! [`TactileFrame::pads`] holds the readings (N), [`TactileFrame::load`] the elastomer
+//! loads before the transducer (N; they sum to the solved force), and
+//! [`TactileFrame::normalized`] the `[0, 1]` maps (reading / 9 N).
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use crate::error::{Result, SimError};
+use crate::twin::{Twin, object_id};
+use crate::xml::{Element, nums};
+
+/// Taxel rows per pad.
+pub const ROWS: usize = 10;
+/// Taxel columns per pad.
+pub const COLS: usize = 10;
+/// Taxel pitch (m).
+pub const PITCH: f64 = 0.002;
+/// Sampling rate of the sensor (Hz).
+pub const SAMPLE_HZ: f64 = 120.0;
+/// Name of the shared skin mesh asset.
+pub const SKIN_MESH: &str = "taxel_grid";
+/// Vertices of the skin mesh: the taxels, then four volume vertices.
+pub const SKIN_VERTICES: usize = ROWS * COLS + 4;
+
+/// One pad's map: `[row][column]`.
+pub type PadMap = [[f32; COLS]; ROWS];
+
+/// The right gripper's pad links, pad 0 then pad 1.
+pub const PAD_LINKS: [&str; 2] = ["finger_a_pad", "finger_b_pad"];
+
+/// Normal stiffness of one pad's elastomer (N/m): a 3 mm silicone skin compresses by
+/// 1.5 mm under the servo's full 58.8 N. It sets how grip force follows the fingers'
+/// closing past contact: 58.8 N over 0.06 rad (3.4°) of gripper servo travel.
+pub const PAD_STIFFNESS: f64 = 40_000.0;
+/// Damping of the elastomer (N*s/m), about half critical with [`PAD_ARMATURE`].
+pub const PAD_DAMPING: f64 = 60.0;
+/// Added inertia of the pad's slide (kg) at the default 600 Hz: keeps the stiff skin
+/// stable (natural frequency 690 rad/s, 1.15 rad per step). See [`pad_armature`].
+pub const PAD_ARMATURE: f64 = 0.08;
+
+/// The pad slide's armature for a physics timestep: at least [`PAD_ARMATURE`], and
+/// enough that the skin's spring moves at most 1.15 rad of its oscillation per step
+/// (explicit springs need `omega * dt < 2`).
+pub fn pad_armature(timestep: f64) -> f64 {
+    PAD_ARMATURE.max(PAD_STIFFNESS * (timestep / 1.15).powi(2))
+}
+
+/// Sample times at a fixed rate, taken at the first physics step at or after each
+/// (sample and hold): the `k`-th sample is due at `k / rate` s, `k` = 1, 2, …
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleClock {
+    rate_hz: f64,
+    next: u64,
+}
+
+impl SampleClock {
+    /// A clock whose first sample is the first one after `now`.
+    pub fn new(rate_hz: f64, now: f64) -> Self {
+        SampleClock {
+            rate_hz,
+            next: (now * rate_hz + 1e-9).floor().max(0.0) as u64 + 1,
+        }
+    }
+
+    /// Whether a sample falls due by `now`.
+    pub fn is_due(&self, now: f64) -> bool {
+        self.next as f64 / self.rate_hz <= now + 1e-9
+    }
+
+    /// The sample times reached by `now` (several when a step spans more than one
+    /// sample period: the same state is then held for each).
+    pub fn due(&mut self, now: f64) -> Vec<f64> {
+        let mut out = vec![];
+        loop {
+            let t = self.next as f64 / self.rate_hz;
+            if t > now + 1e-9 {
+                return out;
+            }
+            out.push(t);
+            self.next += 1;
+        }
+    }
+}
+
+/// How far (m) in front of the pad's collision face the taxels sample: the
+/// elastomer's reach. A rigid surface within this distance of the face, where the
+/// finger is in contact, loads the taxels under it, so a sharp edge that falls
+/// between two taxel rows still presses on both (a real skin bulges around it).
+pub const REACH: f64 = 0.001;
+
+/// Position (m) of taxel `(i, j)` in the skin's face frame: x along columns, y
+/// towards row 0, z out of the face.
+pub fn taxel_position(i: usize, j: usize) -> [f64; 3] {
+    [
+        (2.0 * j as f64 - (COLS as f64 - 1.0)) * (PITCH / 2.0),
+        ((ROWS as f64 - 1.0) - 2.0 * i as f64) * (PITCH / 2.0),
+        REACH,
+    ]
+}
+
+/// The skin mesh asset: 100 taxel vertices on the face (z = 0), then four behind it.
+pub fn skin_mesh_element() -> Element {
+    let mut v = Vec::with_capacity(3 * SKIN_VERTICES);
+    for i in 0..ROWS {
+        for j in 0..COLS {
+            v.extend(taxel_position(i, j));
+        }
+    }
+    let hx = (COLS as f64 - 1.0) / 2.0 * PITCH;
+    let hy = (ROWS as f64 - 1.0) / 2.0 * PITCH;
+    for (x, y) in [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)] {
+        v.extend([x, y, -0.001]);
+    }
+    Element::new("mesh")
+        .attr("name", SKIN_MESH)
+        .attr("vertex", nums(&v))
+}
+
+/// Pose (in the pad's link frame) of the skin's face frame for a pad box with this
+/// origin and full size: the face is the box's local −x face.
+pub fn skin_pose(pad_xyz: [f64; 3], pad_rpy: [f64; 3], pad_size: [f64; 3]) -> ([f64; 3], [f64; 4]) {
+    let pad = Isometry3::from_parts(
+        Translation3::from(Vector3::from(pad_xyz)),
+        UnitQuaternion::from_euler_angles(pad_rpy[0], pad_rpy[1], pad_rpy[2]),
+    );
+    // face frame axes in the pad frame: x (columns) = −y, y (towards row 0) = +z,
+    // z (outward normal) = −x
+    let r = Matrix3::from_columns(&[
+        Vector3::new(0.0, -1.0, 0.0),
+        Vector3::new(0.0, 0.0, 1.0),
+        Vector3::new(-1.0, 0.0, 0.0),
+    ]);
+    let face = Isometry3::from_parts(
+        Translation3::new(-pad_size[0] / 2.0, 0.0, 0.0),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+    );
+    let skin = pad * face;
+    let q = skin.rotation;
+    (skin.translation.vector.into(), [q.w, q.i, q.j, q.k])
+}
+
+/// The sensor's settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TactileConfig {
+    /// Sampling rate (Hz).
+    pub rate_hz: f64,
+    /// Smallest reading a taxel reports (N); below it reads 0.
+    pub floor_n: f64,
+    /// Largest reading a taxel reports (N).
+    pub saturation_n: f64,
+    /// Noise standard deviation relative to the load.
+    pub noise_rel: f64,
+    /// Noise standard deviation floor (N).
+    pub noise_abs_n: f64,
+    /// Seed of the noise generator.
+    pub seed: u64,
+    /// Taxels that always read 0: `[pad, row, column]`.
+    pub dead_taxels: Vec<[usize; 3]>,
+    /// Load spreading of the elastomer: Gaussian σ in taxel pitches.
+    pub spread_sigma_taxels: f64,
+}
+
+impl Default for TactileConfig {
+    fn default() -> Self {
+        TactileConfig {
+            rate_hz: SAMPLE_HZ,
+            floor_n: 1.0,
+            saturation_n: 9.0,
+            noise_rel: 0.02,
+            noise_abs_n: 0.05,
+            seed: 0,
+            dead_taxels: vec![],
+            spread_sigma_taxels: 0.8,
+        }
+    }
+}
+
+impl TactileConfig {
+    /// Checks every value; the error names the field and the allowed range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, message: String| SimError::Invalid {
+            what: format!("tactile.{field}"),
+            message,
+        };
+        if !(self.rate_hz > 0.0 && self.rate_hz <= 10_000.0) {
+            return Err(bad(
+                "rate_hz",
+                format!("{} is outside (0, 10000]", self.rate_hz),
+            ));
+        }
+        if !(self.floor_n >= 0.0 && self.floor_n < self.saturation_n) {
+            return Err(bad(
+                "floor_n",
+                format!("{} must be >= 0 and below saturation_n", self.floor_n),
+            ));
+        }
+        if !(self.noise_rel >= 0.0 && self.noise_abs_n >= 0.0) {
+            return Err(bad("noise_rel", "noise must be >= 0".into()));
+        }
+        if !(self.spread_sigma_taxels > 0.0 && self.spread_sigma_taxels <= 5.0) {
+            return Err(bad(
+                "spread_sigma_taxels",
+                format!("{} is outside (0, 5]", self.spread_sigma_taxels),
+            ));
+        }
+        if let Some(d) = self
+            .dead_taxels
+            .iter()
+            .find(|d| d[0] > 1 || d[1] >= ROWS || d[2] >= COLS)
+        {
+            return Err(bad(
+                "dead_taxels",
+                format!("{d:?} is not [pad 0..1, row 0..9, column 0..9]"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One 120 Hz sample of both pads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TactileFrame {
+    /// Sample time (s).
+    pub t: f64,
+    /// Sensor readings (N): floor, saturation, noise and dead taxels applied.
+    pub pads: [PadMap; 2],
+    /// Elastomer load per taxel before the transducer (N).
+    pub load: [PadMap; 2],
+    /// Slip speed along the face at each penetrated taxel (m/s).
+    pub slip: [PadMap; 2],
+    /// MuJoCo's solved normal contact force on each pad geom (N).
+    pub normal_force: [f64; 2],
+}
+
+impl TactileFrame {
+    /// The `[0, 1]` maps: reading / saturation.
+    pub fn normalized(&self, cfg: &TactileConfig) -> [PadMap; 2] {
+        self.pads
+            .map(|m| m.map(|r| r.map(|v| (v as f64 / cfg.saturation_n) as f32)))
+    }
+
+    /// Sum of one pad's readings (N).
+    pub fn reading_sum(&self, pad: usize) -> f64 {
+        sum(&self.pads[pad])
+    }
+
+    /// Sum of one pad's loads (N).
+    pub fn load_sum(&self, pad: usize) -> f64 {
+        sum(&self.load[pad])
+    }
+
+    /// Centre of pressure of a map on the `[0, 1]²` grid of cell centres
+    /// (`x = (j + 0.5) / COLS`, `y = (i + 0.5) / ROWS`); `None` for an empty map.
+    pub fn cop(map: &PadMap) -> Option<[f64; 2]> {
+        let total = sum(map);
+        if !(total > 0.0) {
+            return None;
+        }
+        let (mut x, mut y) = (0.0, 0.0);
+        for (i, row) in map.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                x += *v as f64 * (j as f64 + 0.5) / COLS as f64;
+                y += *v as f64 * (i as f64 + 0.5) / ROWS as f64;
+            }
+        }
+        Some([x / total, y / total])
+    }
+
+    /// Largest slip speed on a pad (m/s).
+    pub fn max_slip(&self, pad: usize) -> f64 {
+        self.slip[pad]
+            .iter()
+            .flatten()
+            .fold(0.0f64, |a, v| a.max(*v as f64))
+    }
+}
+
+/// Convolves a map with the 5-tap kernel along rows and then columns (zero outside).
+fn separable_blur(map: &[[f64; COLS]; ROWS], k: &[f64; 5]) -> [[f64; COLS]; ROWS] {
+    let mut rows = [[0.0; COLS]; ROWS];
+    for i in 0..ROWS {
+        for j in 0..COLS {
+            let mut s = 0.0;
+            for (t, w) in k.iter().enumerate() {
+                let jj = j as isize + t as isize - 2;
+                if (0..COLS as isize).contains(&jj) {
+                    s += w * map[i][jj as usize];
+                }
+            }
+            rows[i][j] = s;
+        }
+    }
+    let mut out = [[0.0; COLS]; ROWS];
+    for i in 0..ROWS {
+        for j in 0..COLS {
+            let mut s = 0.0;
+            for (t, w) in k.iter().enumerate() {
+                let ii = i as isize + t as isize - 2;
+                if (0..ROWS as isize).contains(&ii) {
+                    s += w * rows[ii as usize][j];
+                }
+            }
+            out[i][j] = s;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normals_have_unit_variance() {
+        let mut r = Rng::new(3);
+        let n = 200_000;
+        let xs: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(
+            mean.abs() < 0.01 && (var - 1.0).abs() < 0.01,
+            "mean {mean}, var {var}"
+        );
+    }
+
+    #[test]
+    fn blur_of_an_impulse_is_the_outer_product_of_the_kernel() {
+        let mut m = [[0.0; COLS]; ROWS];
+        m[5][5] = 1.0;
+        let k = [0.1, 0.5, 1.0, 0.5, 0.1];
+        let b = separable_blur(&m, &k);
+        assert_eq!(b[5][5], 1.0);
+        assert_eq!(b[4][6], 0.25);
+        assert_eq!(b[3][7], 0.010000000000000002);
+        assert_eq!(b[0][0], 0.0);
+    }
+
+    #[test]
+    fn clock_gives_120_samples_per_second_at_any_timestep() {
+        for dt in [1.0 / 600.0, 0.002, 0.005, 0.01, 0.025, 1.0 / 30.0] {
+            let mut c = SampleClock::new(120.0, 0.0);
+            let mut times = vec![];
+            let mut n = 0u32;
+            loop {
+                n += 1;
+                let now = n as f64 * dt;
+                if now > 1.0 + 1e-9 {
+                    break;
+                }
+                times.extend(c.due(now));
+            }
+            assert_eq!(times.len(), 120, "dt {dt}");
+            assert!(
+                times
+                    .iter()
+                    .enumerate()
+                    .all(|(k, t)| (t - (k + 1) as f64 / 120.0).abs() < 1e-12)
+            );
+        }
+    }
+
+    #[test]
+    fn armature_grows_for_long_timesteps() {
+        for dt in [1.0 / 600.0, 0.002, 0.01] {
+            let a = pad_armature(dt);
+            assert!(a >= PAD_ARMATURE);
+            assert!((PAD_STIFFNESS / a).sqrt() * dt <= 1.15 + 1e-9);
+        }
+        assert!(pad_armature(0.01) > 10.0 * PAD_ARMATURE);
+    }
+}
+
+fn sum(map: &PadMap) -> f64 {
+    map.iter().flatten().map(|v| *v as f64).sum()
+}
+
+/// A small deterministic generator (SplitMix64) with Gaussian draws (Marsaglia's
+/// polar method, keeping the second draw of each pair).
+#[derive(Debug, Clone)]
+pub struct Rng {
+    state: u64,
+    spare: Option<f64>,
+}
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng {
+            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+            spare: None,
+        }
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in (0, 1].
+    pub fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+
+    /// Standard normal.
+    pub fn normal(&mut self) -> f64 {
+        if let Some(z) = self.spare.take() {
+            return z;
+        }
+        loop {
+            let u = 2.0 * self.uniform() - 1.0;
+            let v = 2.0 * self.uniform() - 1.0;
+            let s = u * u + v * v;
+            if s > 0.0 && s < 1.0 {
+                let m = (-2.0 * s.ln() / s).sqrt();
+                self.spare = Some(v * m);
+                return u * m;
+            }
+        }
+    }
+}
+
+/// Handles of one pad in the compiled model.
+#[derive(Debug, Clone)]
+struct PadHandle {
+    /// Pad collision geom.
+    geom: usize,
+    /// Skin geom (frame of the taxel grid).
+    skin: usize,
+    /// `sensordata` address of the tactile sensor.
+    adr: usize,
+}
+
+/// The two pads' sensor: reads MuJoCo's tactile output, applies the elastomer and the
+/// transducer, and samples at the configured rate.
+#[derive(Debug, Clone)]
+pub struct TactileArray {
+    pads: [PadHandle; 2],
+    cfg: TactileConfig,
+    rng: Rng,
+    /// 1-D Gaussian weights for offsets -2..=2 taxels.
+    kernel: [f64; 5],
+    clock: SampleClock,
+}
+
+impl TactileArray {
+    /// Finds the right gripper's pads and sensors in `twin`'s model.
+    pub fn new(twin: &Twin, cfg: TactileConfig) -> Result<Self> {
+        cfg.validate()?;
+        let m = twin.model();
+        let pad = |link: &str| -> Result<PadHandle> {
+            let sensor = object_id(
+                m,
+                MjtObjBase::mjOBJ_SENSOR,
+                &format!("right_{link}_tactile"),
+            )?;
+            let dim = m.sensor_dim()[sensor] as usize;
+            if dim != 3 * SKIN_VERTICES {
+                return Err(SimError::Invalid {
+                    what: format!("sensor right_{link}_tactile"),
+                    message: format!(
+                        "has {dim} values, expected {} (3 x {SKIN_VERTICES} vertices)",
+                        3 * SKIN_VERTICES
+                    ),
+                });
+            }
+            Ok(PadHandle {
+                geom: object_id(m, MjtObjBase::mjOBJ_GEOM, &format!("right_{link}"))?,
+                skin: object_id(m, MjtObjBase::mjOBJ_GEOM, &format!("right_{link}_skin"))?,
+                adr: m.sensor_adr()[sensor] as usize,
+            })
+        };
+        let pads = [pad(PAD_LINKS[0])?, pad(PAD_LINKS[1])?];
+        let s = cfg.spread_sigma_taxels;
+        let kernel: [f64; 5] = std::array::from_fn(|k| {
+            let d = k as f64 - 2.0;
+            (-(d * d) / (2.0 * s * s)).exp()
+        });
+        Ok(TactileArray {
+            pads,
+            rng: Rng::new(cfg.seed),
+            clock: SampleClock::new(cfg.rate_hz, twin.time()),
+            cfg,
+            kernel,
+        })
+    }
+
+    pub fn config(&self) -> &TactileConfig {
+        &self.cfg
+    }
+
+    /// Advances `twin` one physics step and returns the frames whose sample times the
+    /// step reached (usually zero or one; several when the timestep exceeds the sample
+    /// period, all holding the same state). MuJoCo evaluates the skins only on the
+    /// steps that sample them.
+    pub fn step(&mut self, twin: &mut Twin) -> Vec<TactileFrame> {
+        if self.clock.is_due(twin.time() + twin.timestep()) {
+            twin.step_sensing();
+        } else {
+            twin.step();
+        }
+        let due = self.clock.due(twin.time());
+        match due.len() {
+            0 => vec![],
+            _ => {
+                // one measurement of the state, held for every sample time reached
+                let frame = self.measure_at(twin, due[0]);
+                due.iter()
+                    .map(|t| TactileFrame {
+                        t: *t,
+                        ..frame.clone()
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// A frame of the current state, stamped with the current time (recomputes the
+    /// state's contacts and sensors; time does not advance).
+    pub fn measure(&mut self, twin: &mut Twin) -> TactileFrame {
+        twin.forward_sensing();
+        self.measure_at(twin, twin.time())
+    }
+
+    fn measure_at(&mut self, twin: &Twin, t: f64) -> TactileFrame {
+        let mut frame = TactileFrame {
+            t,
+            pads: [[[0.0; COLS]; ROWS]; 2],
+            load: [[[0.0; COLS]; ROWS]; 2],
+            slip: [[[0.0; COLS]; ROWS]; 2],
+            normal_force: [0.0; 2],
+        };
+        let data = twin.data();
+        let sd = data.sensordata();
+        for (p, pad) in self.pads.iter().enumerate() {
+            // solved normal force on the pad geom, and its contact points
+            let mut force = 0.0;
+            let mut points = vec![];
+            // the body pressing hardest on the pad
+            let mut strongest: Option<(usize, f64)> = None;
+            for (k, c) in data.contact().iter().enumerate() {
+                let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
+                if g1 == pad.geom || g2 == pad.geom {
+                    let f = data.contact_force(k)[0];
+                    if f > 0.0 {
+                        force += f;
+                        points.push((c.pos, f));
+                        let other = if g1 == pad.geom { g2 } else { g1 };
+                        if strongest.is_none_or(|(_, s)| f > s) {
+                            strongest = Some((other, f));
+                        }
+                    }
+                }
+            }
+            frame.normal_force[p] = force;
+            // depth at each taxel
+            let mut depth = [[0.0f64; COLS]; ROWS];
+            for (i, row) in depth.iter_mut().enumerate() {
+                for (j, d) in row.iter_mut().enumerate() {
+                    *d = sd[pad.adr + i * COLS + j].max(0.0);
+                }
+            }
+            frame.slip[p] = self.slip_map(twin, pad, &depth, strongest);
+            if !(force > 0.0) {
+                continue;
+            }
+            // elastomer spreading (a separable Gaussian: rows, then columns), then
+            // scale to the solved force
+            let spread = separable_blur(&depth, &self.kernel);
+            let mut total: f64 = spread.iter().flatten().sum();
+            let mut spread = spread;
+            if !(total > 0.0) {
+                spread = self.splat(twin, pad.skin, &points);
+                total = spread.iter().flatten().sum();
+            }
+            if total > 0.0 {
+                for i in 0..ROWS {
+                    for j in 0..COLS {
+                        frame.load[p][i][j] = (force * spread[i][j] / total) as f32;
+                    }
+                }
+            }
+        }
+        // the transducer: noise, floor, saturation, dead taxels (unloaded taxels read 0
+        // and draw no noise)
+        let noisy = self.cfg.noise_rel > 0.0 || self.cfg.noise_abs_n > 0.0;
+        for p in 0..2 {
+            if !(frame.normal_force[p] > 0.0) {
+                continue;
+            }
+            for i in 0..ROWS {
+                for j in 0..COLS {
+                    let load = frame.load[p][i][j] as f64;
+                    if !(load > 0.0) {
+                        continue;
+                    }
+                    let sigma = self.cfg.noise_rel * load + self.cfg.noise_abs_n;
+                    // a load more than 5 sigma under the floor reads 0 whatever the noise
+                    // (the chance of noise lifting it over is under 3e-7): no draw
+                    if load + 5.0 * sigma < self.cfg.floor_n {
+                        continue;
+                    }
+                    let value = if noisy {
+                        load + sigma * self.rng.normal()
+                    } else {
+                        load
+                    };
+                    let r = if value < self.cfg.floor_n {
+                        0.0
+                    } else {
+                        value.min(self.cfg.saturation_n)
+                    };
+                    frame.pads[p][i][j] = r as f32;
+                }
+            }
+        }
+        for d in &self.cfg.dead_taxels {
+            frame.pads[d[0]][d[1]][d[2]] = 0.0;
+        }
+        frame
+    }
+
+    /// Slip speed (m/s) at each loaded taxel: the speed, along the face, of the body
+    /// pressing hardest on the pad relative to the pad, at the taxel's position.
+    /// (MuJoCo 3.17's native tactile slip planes read 0 for this layout, so the
+    /// speed is taken from the two bodies' velocities instead.)
+    fn slip_map(
+        &self,
+        twin: &Twin,
+        pad: &PadHandle,
+        depth: &[[f64; COLS]; ROWS],
+        strongest: Option<(usize, f64)>,
+    ) -> PadMap {
+        let mut out = [[0.0f32; COLS]; ROWS];
+        let Some((other_geom, _)) = strongest else {
+            return out;
+        };
+        let m = twin.model();
+        let data = twin.data();
+        let pad_body = m.geom_bodyid()[pad.geom] as usize;
+        let other_body = m.geom_bodyid()[other_geom] as usize;
+        let vel = |body: usize| -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+            let v = data.object_velocity(MjtObjBase::mjOBJ_BODY, body, false);
+            (
+                Vector3::new(v[0], v[1], v[2]),
+                Vector3::new(v[3], v[4], v[5]),
+                Vector3::from(data.xpos()[body]),
+            )
+        };
+        let (wa, va, pa) = vel(pad_body);
+        let (wb, vb, pb) = vel(other_body);
+        let skin_pos = Vector3::from(data.geom_xpos()[pad.skin]);
+        let rot = Matrix3::from_row_slice(&data.geom_xmat()[pad.skin]);
+        let normal = rot.column(2).into_owned();
+        for (i, row) in depth.iter().enumerate() {
+            for (j, d) in row.iter().enumerate() {
+                if *d > 0.0 {
+                    let x = skin_pos + rot * Vector3::from(taxel_position(i, j));
+                    let rel = (vb + wb.cross(&(x - pb))) - (va + wa.cross(&(x - pa)));
+                    let tangential = rel - normal * rel.dot(&normal);
+                    out[i][j] = tangential.norm() as f32;
+                }
+            }
+        }
+        out
+    }
+
+    /// Bilinear splat of contact forces onto the taxel grid (in the skin's frame).
+    fn splat(&self, twin: &Twin, skin: usize, points: &[([f64; 3], f64)]) -> [[f64; COLS]; ROWS] {
+        let data = twin.data();
+        let pos = Vector3::from(data.geom_xpos()[skin]);
+        let rot = Matrix3::from_row_slice(&data.geom_xmat()[skin]);
+        let mut out = [[0.0; COLS]; ROWS];
+        for (p, f) in points {
+            let local = rot.transpose() * (Vector3::from(*p) - pos);
+            // continuous taxel coordinates
+            let cj = local.x / PITCH + (COLS as f64 - 1.0) / 2.0;
+            let ci = (ROWS as f64 - 1.0) / 2.0 - local.y / PITCH;
+            let (j0, i0) = (cj.floor(), ci.floor());
+            let (fj, fi) = (cj - j0, ci - i0);
+            for (di, wi) in [(0, 1.0 - fi), (1, fi)] {
+                for (dj, wj) in [(0, 1.0 - fj), (1, fj)] {
+                    let (i, j) = (i0 as isize + di, j0 as isize + dj);
+                    let (i, j) = (
+                        i.clamp(0, ROWS as isize - 1) as usize,
+                        j.clamp(0, COLS as isize - 1) as usize,
+                    );
+                    out[i][j] += f * wi * wj;
+                }
+            }
+        }
+        out
+    }
+}
