@@ -90,23 +90,23 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
         "tactile": pads,
     });
     if as_json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        say!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("physics: {steps} steps of {dt:.5} s, median of {ROUNDS} rounds");
-        println!("  bare mj_step     {bare_rate:>10.0} steps/s");
-        println!("  twin step        {twin_rate:>10.0} steps/s");
-        println!("  time ratio twin/bare {twin_ratio:.3}");
-        println!("  real-time factor {:.1}x", twin_rate * dt);
-        println!("tactile pads, right gripper squeezing a box (120 Hz sampling):");
-        println!(
+        say!("physics: {steps} steps of {dt:.5} s, median of {ROUNDS} rounds");
+        say!("  bare mj_step     {bare_rate:>10.0} steps/s");
+        say!("  twin step        {twin_rate:>10.0} steps/s");
+        say!("  time ratio twin/bare {twin_ratio:.3}");
+        say!("  real-time factor {:.1}x", twin_rate * dt);
+        say!("tactile pads, right gripper squeezing a box (120 Hz sampling):");
+        say!(
             "  pads off         {:>10.0} steps/s",
             pads["pads_off_steps_per_s"].as_f64().unwrap_or(0.0)
         );
-        println!(
+        say!(
             "  pads on          {:>10.0} steps/s",
             pads["pads_on_steps_per_s"].as_f64().unwrap_or(0.0)
         );
-        println!(
+        say!(
             "  time ratio on/off {:.3}",
             pads["on_over_off_time_ratio"].as_f64().unwrap_or(0.0)
         );

@@ -6,6 +6,15 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+/// `println!` that never panics: a closed pipe (`haptic-twin … | head`) just ends
+/// the output.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod bench;
 mod scenario_arg;
 
@@ -181,11 +190,12 @@ fn tactile_probe(
             "floor_n": cfg.floor_n,
             "saturation_n": cfg.saturation_n,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        say!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!(
+        say!(
             "{shape:?} pressed with {force} N at ({:.4}, {:.4}) m; pad 0 readings (N), row 0 = proximal edge:",
-            offset[0], offset[1]
+            offset[0],
+            offset[1]
         );
         for row in &frame.pads[0] {
             let cells: Vec<String> = row
@@ -198,9 +208,9 @@ fn tactile_probe(
                     }
                 })
                 .collect();
-            println!("  {}", cells.join(" "));
+            say!("  {}", cells.join(" "));
         }
-        println!(
+        say!(
             "sum of readings {:.3} N (taxels under the {} N floor read 0); elastomer load {:.3} N; solver normal force {:.3} N",
             frame.reading_sum(0),
             cfg.floor_n,
@@ -208,8 +218,8 @@ fn tactile_probe(
             frame.normal_force[0]
         );
         match cop {
-            Some([x, y]) => println!("centre of pressure (0..1 grid): ({x:.3}, {y:.3})"),
-            None => println!("no contact"),
+            Some([x, y]) => say!("centre of pressure (0..1 grid): ({x:.3}, {y:.3})"),
+            None => say!("no contact"),
         }
     }
     Ok(())

@@ -192,6 +192,6 @@
   <joint name="wrist_camera" type="fixed">
     <parent link="gripper"/>
     <child link="wrist_camera"/>
-    <origin xyz="-0.0079 0.035 -0.02" rpy="-0.412 0 0"/>
+    <origin xyz="-0.0079 0.032 -0.062" rpy="-0.588 0 0"/>
   </joint>
 </robot>

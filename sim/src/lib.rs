@@ -6,6 +6,7 @@
 //! It knows nothing of tasks, policies or datasets.
 
 pub mod camera;
+pub mod damage;
 pub mod error;
 pub mod export;
 pub mod kinematics;

@@ -356,6 +356,14 @@ impl Twin {
         object_id(self.model(), kind, name)
     }
 
+    /// Changes a geom's size (MuJoCo's size parameters) for the following steps: how a
+    /// dented object's shape changes.
+    pub fn set_geom_size(&mut self, geom: usize, size: [f64; 3]) {
+        // SAFETY: the twin owns its model, and no other reference to it is alive
+        let model = unsafe { self.data.model_mut() };
+        model.geom_size_mut()[geom] = size;
+    }
+
     /// Recomputes everything at the current state, sensors included, without
     /// advancing time.
     pub fn forward_sensing(&mut self) {
