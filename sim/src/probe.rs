@@ -108,9 +108,12 @@ pub fn probe_mjcf(shape: ProbeShape) -> String {
     let mut world = Element::new("worldbody");
     // pad box face up: its local -x (the sensing face's normal) turned to world +z
     let rpy = [0.0, std::f64::consts::FRAC_PI_2, 0.0];
+    let mut sensors = Element::new("sensor");
     for (k, link) in tactile::PAD_LINKS.iter().enumerate() {
         let xyz = [0.0, k as f64 * 0.1, -PAD_SIZE[0] / 2.0];
         let (spos, squat) = tactile::skin_pose(xyz, rpy, PAD_SIZE);
+        let (skin, sensor) = tactile::skin_elements(&format!("right_{link}"), spos, squat);
+        sensors.push(sensor);
         let q = nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]);
         world.push(
             Element::new("body")
@@ -141,17 +144,7 @@ pub fn probe_mjcf(shape: ProbeShape) -> String {
                         .attr("quat", nums(&[q.w, q.i, q.j, q.k]))
                         .attr("size", nums(&PAD_SIZE.map(|s| s / 2.0))),
                 )
-                .child(
-                    Element::new("geom")
-                        .attr("name", format!("right_{link}_skin"))
-                        .attr("type", "mesh")
-                        .attr("mesh", tactile::SKIN_MESH)
-                        .attr("pos", nums(&spos))
-                        .attr("quat", nums(&squat))
-                        .attr("contype", "0")
-                        .attr("conaffinity", "0")
-                        .attr("mass", "0"),
-                ),
+                .child(skin),
         );
     }
     let (tip, lift) = shape.geom();
@@ -206,14 +199,7 @@ pub fn probe_mjcf(shape: ProbeShape) -> String {
                     .attr("kv", "40"),
             ),
     );
-    root.push(
-        Element::new("sensor").children_from(tactile::PAD_LINKS.iter().map(|link| {
-            Element::new("tactile")
-                .attr("name", format!("right_{link}_tactile"))
-                .attr("geom", format!("right_{link}_skin"))
-                .attr("mesh", tactile::SKIN_MESH)
-        })),
-    );
+    root.push(sensors);
     root.to_xml()
 }
 

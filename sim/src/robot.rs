@@ -377,26 +377,9 @@ fn link_contents(
                 });
             };
             let (pos, quat) = tactile::skin_pose(c.origin.xyz.0, c.origin.rpy.0, size.0);
-            let skin = format!("{name}_skin");
-            body.push(
-                Element::new("geom")
-                    .attr("name", &skin)
-                    .attr("type", "mesh")
-                    .attr("mesh", tactile::SKIN_MESH)
-                    .attr("pos", nums(&pos))
-                    .attr("quat", nums(&quat))
-                    .attr("contype", "0")
-                    .attr("conaffinity", "0")
-                    .attr("mass", "0")
-                    .attr("group", "4")
-                    .attr("rgba", "0.2 0.6 1 0.4"),
-            );
-            extras.sensors.push(
-                Element::new("tactile")
-                    .attr("name", format!("{name}_tactile"))
-                    .attr("geom", &skin)
-                    .attr("mesh", tactile::SKIN_MESH),
-            );
+            let (skin, sensor) = tactile::skin_elements(&name, pos, quat);
+            body.push(skin);
+            extras.sensors.push(sensor);
         }
     }
     for joint in robot.joints.iter().filter(|j| j.parent.link == link.name) {

@@ -155,6 +155,29 @@ pub fn skin_mesh_element() -> Element {
         .attr("vertex", nums(&v))
 }
 
+/// The skin of pad geom `pad`: its mesh geom (to place in the pad's body at the pose
+/// from [`skin_pose`]) and its `<tactile>` sensor. Names: `<pad>_skin`,
+/// `<pad>_tactile`.
+pub fn skin_elements(pad: &str, pos: [f64; 3], quat: [f64; 4]) -> (Element, Element) {
+    let skin = format!("{pad}_skin");
+    let geom = Element::new("geom")
+        .attr("name", &skin)
+        .attr("type", "mesh")
+        .attr("mesh", SKIN_MESH)
+        .attr("pos", nums(&pos))
+        .attr("quat", nums(&quat))
+        .attr("contype", "0")
+        .attr("conaffinity", "0")
+        .attr("mass", "0")
+        .attr("group", "4")
+        .attr("rgba", "0.2 0.6 1 0.4");
+    let sensor = Element::new("tactile")
+        .attr("name", format!("{pad}_tactile"))
+        .attr("geom", &skin)
+        .attr("mesh", SKIN_MESH);
+    (geom, sensor)
+}
+
 /// Pose (in the pad's link frame) of the skin's face frame for a pad box with this
 /// origin and full size: the face is the box's local −x face.
 pub fn skin_pose(pad_xyz: [f64; 3], pad_rpy: [f64; 3], pad_size: [f64; 3]) -> ([f64; 3], [f64; 4]) {

@@ -32,12 +32,6 @@ impl Element {
         self
     }
 
-    /// Adds children (builder style).
-    pub fn children_from(mut self, children: impl IntoIterator<Item = Element>) -> Self {
-        self.children.extend(children);
-        self
-    }
-
     pub fn comment(mut self, text: &str) -> Self {
         self.comment = Some(text.to_string());
         self
