@@ -134,8 +134,10 @@ fn pads_on_off(seconds: f64) -> Result<serde_json::Value> {
             pos: tool,
             yaw: 0.0,
             friction: 0.8,
+            rolling_friction: 1e-4,
             rgba: [0.2, 0.5, 0.9, 1.0],
             fixed: false,
+            damage: None,
         }]);
         let mut twin = Twin::new(&spec)?;
         let mut q = twin.joint_positions(Side::Right)?;

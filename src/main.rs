@@ -51,6 +51,22 @@ enum Command {
         #[arg(long, default_value_t = 480)]
         height: u32,
     },
+    /// Run one episode and print its outcome.
+    Rollout {
+        /// Scenario name (see scenarios/) or path to a scenario TOML.
+        #[arg(long)]
+        scenario: String,
+        /// Drive the robot with the scripted expert.
+        #[arg(long)]
+        expert: bool,
+        /// Inject a fault into the expert: over-squeeze, under-grip or mix.
+        #[arg(long)]
+        fault: Option<String>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// The fingertip tactile pads.
     Tactile {
         #[command(subcommand)]
@@ -148,6 +164,47 @@ fn run(cli: Cli) -> Result<()> {
                     json,
                 },
         } => tactile_probe(&shape, force, offset, seed, json)?,
+        Command::Rollout {
+            scenario,
+            expert,
+            fault,
+            seed,
+            json,
+        } => {
+            if !expert {
+                anyhow::bail!("rollout needs a driver: pass --expert (policies come with `eval`)");
+            }
+            let s = haptic_eval::scenario::Scenario::resolve(&scenario)?;
+            let fault: haptic_eval::expert::Fault = fault.as_deref().unwrap_or("none").parse()?;
+            let o = haptic_eval::expert::run_expert(&s, seed, fault)?;
+            if json {
+                say!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({
+                        "scenario": o.scenario,
+                        "seed": o.seed,
+                        "success": o.success,
+                        "drop": o.drop,
+                        "slip": o.slip,
+                        "damage": o.damage,
+                        "reason": o.reason,
+                        "peak_force_n": o.peak_force_n,
+                        "steps": o.steps,
+                        "qpos_hash": format!("{:016x}", o.qpos_hash),
+                    }))?
+                );
+            } else {
+                say!(
+                    "{} seed {}: {} ({}); peak pad force {:.1} N; {} control steps",
+                    o.scenario,
+                    o.seed,
+                    if o.success { "SUCCESS" } else { "FAILURE" },
+                    o.reason,
+                    o.peak_force_n,
+                    o.steps
+                );
+            }
+        }
         Command::Bench { json, seconds } => bench::run(json, seconds)?,
     }
     Ok(())

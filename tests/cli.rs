@@ -159,3 +159,73 @@ fn bad_input_gives_a_clear_error_and_no_panic() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn rollout_prints_the_outcome_as_json() {
+    let o = bin()
+        .args([
+            "rollout",
+            "--scenario",
+            "waffles",
+            "--expert",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in [
+        "scenario",
+        "seed",
+        "success",
+        "drop",
+        "damage",
+        "reason",
+        "peak_force_n",
+        "steps",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert_eq!(v["scenario"], "waffles");
+    assert_eq!(v["seed"], 3);
+    assert_eq!(v["success"], true, "{v}");
+    assert!(v["peak_force_n"].as_f64().unwrap() > 1.0);
+
+    let o = bin()
+        .args([
+            "rollout",
+            "--scenario",
+            "egg",
+            "--expert",
+            "--fault",
+            "over-squeeze",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["success"].as_bool(), v["damage"].as_bool()),
+        (Some(false), Some(true)),
+        "{v}"
+    );
+
+    let o = bin()
+        .args([
+            "rollout",
+            "--scenario",
+            "egg",
+            "--expert",
+            "--fault",
+            "squash",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("squash") && err.contains("over-squeeze"),
+        "{err}"
+    );
+}

@@ -193,8 +193,10 @@ fn parallel_gripper_squeezes_a_box_up_to_the_servo_limit() {
         pos: tool,
         yaw: 0.0,
         friction: 0.8,
+        rolling_friction: 1e-4,
         rgba: [0.2, 0.5, 0.9, 1.0],
         fixed: false,
+        damage: None,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut q = twin.joint_positions(Side::Right).unwrap();

@@ -17,6 +17,8 @@ pub enum EvalError {
     UnknownScenario { name: String, known: String },
     #[error(transparent)]
     Sim(#[from] haptic_sim::SimError),
+    #[error("{0}")]
+    Invalid(String),
 }
 
 pub type Result<T, E = EvalError> = std::result::Result<T, E>;

@@ -3,7 +3,9 @@
 //! Pipeline stages: **scenario** → twin → **episode → dataset → reward** → training →
 //! **evaluation**. This crate joins `haptic-sim` (the twin) and `haptic-policy`.
 
+pub mod episode;
 pub mod error;
+pub mod expert;
 pub mod reward;
 pub mod scenario;
 

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use haptic_sim::{ObjectSpec, SceneSpec};
+use haptic_sim::{FixtureSpec, ObjectSpec, SceneSpec};
 use serde::Deserialize;
 
 use crate::error::{EvalError, Result};
@@ -26,6 +26,16 @@ pub struct Scenario {
     /// Objects on the table.
     #[serde(default)]
     pub objects: Vec<ObjectSpec>,
+    /// Static furniture (the box, the tray).
+    #[serde(default)]
+    pub fixtures: Vec<FixtureSpec>,
+    /// What the task asks for and how success is judged.
+    pub task: TaskSpec,
+    /// Per-episode randomisation.
+    #[serde(default)]
+    pub randomize: Randomize,
+    /// The scripted expert's settings.
+    pub expert: ExpertSpec,
     /// Where the file was read from.
     #[serde(skip)]
     pub path: PathBuf,
@@ -33,6 +43,70 @@ pub struct Scenario {
 
 fn default_control_hz() -> f64 {
     30.0
+}
+
+/// The object to move and where it must end.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Name of the object to pick (one of `objects`).
+    pub object: String,
+    /// Centre of the target region on the table (m).
+    pub target_centre: [f64; 2],
+    /// Half extents of the target region (m): the object's centre must end inside.
+    pub target_half: [f64; 2],
+}
+
+/// Per-episode randomisation, drawn from the episode's seed.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Randomize {
+    /// Largest shift of each object's initial x and y (m), uniform.
+    pub position_m: f64,
+    /// Largest turn of each object about z (rad), uniform.
+    pub yaw_rad: f64,
+    /// Range of the factor on each object's failure threshold (strength, crack
+    /// load or yield).
+    pub strength_scale: [f64; 2],
+    /// Range of the factor on each object's mass.
+    pub mass_scale: [f64; 2],
+}
+
+impl Default for Randomize {
+    fn default() -> Self {
+        Randomize {
+            position_m: 0.0,
+            yaw_rad: 0.0,
+            strength_scale: [1.0, 1.0],
+            mass_scale: [1.0, 1.0],
+        }
+    }
+}
+
+/// How the scripted expert grasps (top-down is out of reach above 8 cm, so it
+/// grasps from the side, closing horizontally).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertSpec {
+    /// Height of the tool point above the table when grasping (m).
+    pub grasp_height_m: f64,
+    /// Normal force each pad is regulated to while holding (N).
+    pub grip_force_n: f64,
+    /// Height the object is lifted by before carrying (m).
+    pub lift_m: f64,
+    /// `side` (approach horizontally, for tall objects) or `top` (from above, for
+    /// flat ones).
+    #[serde(default)]
+    pub approach: Approach,
+}
+
+/// The expert's approach direction.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Approach {
+    #[default]
+    Side,
+    Top,
 }
 
 /// The folder of built-in scenarios: `HAPTIC_TWIN_SCENARIOS`, else the checkout's
@@ -105,6 +179,7 @@ impl Scenario {
                 s.time_limit_s
             )));
         }
+        s.check_task_settings().map_err(bad)?;
         // object checks live with the scene: compile the spec once to surface them here
         s.scene_spec()
             .to_element()
@@ -112,9 +187,66 @@ impl Scenario {
         Ok(s)
     }
 
-    /// The scene: the paper's platform with this scenario's objects.
+    /// Range checks of the task, randomisation and expert keys.
+    fn check_task_settings(&self) -> std::result::Result<(), String> {
+        let r = &self.randomize;
+        if !(r.position_m >= 0.0 && r.position_m <= 0.1) {
+            return Err(format!(
+                "key `randomize.position_m`: {} is out of range (allowed: 0..=0.1)",
+                r.position_m
+            ));
+        }
+        if !(r.yaw_rad >= 0.0 && r.yaw_rad <= std::f64::consts::PI) {
+            return Err(format!(
+                "key `randomize.yaw_rad`: {} is out of range (allowed: 0..=pi)",
+                r.yaw_rad
+            ));
+        }
+        for (key, [lo, hi]) in [
+            ("strength_scale", r.strength_scale),
+            ("mass_scale", r.mass_scale),
+        ] {
+            if !(lo > 0.0 && lo <= hi && hi <= 10.0) {
+                return Err(format!(
+                    "key `randomize.{key}`: [{lo}, {hi}] is out of range (allowed: 0 < lo <= hi <= 10)"
+                ));
+            }
+        }
+        let e = &self.expert;
+        if !(e.grasp_height_m > 0.005 && e.grasp_height_m < 0.2) {
+            return Err(format!(
+                "key `expert.grasp_height_m`: {} is out of range (allowed: 0.005..0.2)",
+                e.grasp_height_m
+            ));
+        }
+        if !(e.grip_force_n > 0.0 && e.grip_force_n <= 58.8) {
+            return Err(format!(
+                "key `expert.grip_force_n`: {} is out of range (allowed: 0 < f <= 58.8, the servo's limit)",
+                e.grip_force_n
+            ));
+        }
+        if !(e.lift_m > 0.0 && e.lift_m < 0.2) {
+            return Err(format!(
+                "key `expert.lift_m`: {} is out of range (allowed: 0..0.2)",
+                e.lift_m
+            ));
+        }
+        if !self.objects.iter().any(|o| o.name == self.task.object) {
+            let names: Vec<&str> = self.objects.iter().map(|o| o.name.as_str()).collect();
+            return Err(format!(
+                "key `task.object`: `{}` is not an object (allowed: {})",
+                self.task.object,
+                names.join(", ")
+            ));
+        }
+        Ok(())
+    }
+
+    /// The scene: the paper's platform with this scenario's objects and fixtures.
     pub fn scene_spec(&self) -> SceneSpec {
-        SceneSpec::paper().with_objects(self.objects.clone())
+        let mut spec = SceneSpec::paper().with_objects(self.objects.clone());
+        spec.fixtures = self.fixtures.clone();
+        spec
     }
 }
 
@@ -131,14 +263,50 @@ fn toml_message(e: &toml::de::Error) -> String {
 mod tests {
     use super::*;
 
+    const MINIMAL: &str = "name = \"x\"\ninstruction = \"y\"\ntime_limit_s = 10\n\
+        [task]\nobject = \"b\"\ntarget_centre = [0.2, 0.0]\ntarget_half = [0.05, 0.05]\n\
+        [expert]\ngrasp_height_m = 0.03\ngrip_force_n = 5\nlift_m = 0.05\n\
+        [[objects]]\nname = \"b\"\nshape = { type = \"sphere\", radius = 0.02 }\nmass = 0.1\npos = [0.2, 0, 0.02]\n";
+
     #[test]
-    fn unknown_key_names_the_key_and_file() {
+    fn minimal_scenario_parses() {
+        let s = Scenario::parse(MINIMAL, Path::new("m.toml")).unwrap();
+        assert_eq!(s.task.object, "b");
+    }
+
+    #[test]
+    fn out_of_range_expert_force_names_key_and_range() {
         let err = Scenario::parse(
-            "name = \"x\"\ninstruction = \"y\"\ntime_limit_s = 10\ncolour = 3\n",
-            Path::new("my.toml"),
+            &MINIMAL.replace("grip_force_n = 5", "grip_force_n = 80"),
+            Path::new("t.toml"),
         )
         .unwrap_err()
         .to_string();
+        assert!(
+            err.contains("expert.grip_force_n") && err.contains("58.8"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn task_object_must_exist() {
+        let err = Scenario::parse(
+            &MINIMAL.replace("object = \"b\"", "object = \"q\""),
+            Path::new("t.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("task.object") && err.contains("allowed: b"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn unknown_key_names_the_key_and_file() {
+        let err = Scenario::parse(&format!("{MINIMAL}colour = 3\n"), Path::new("my.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("my.toml"), "{err}");
         assert!(err.contains("colour"), "{err}");
     }
@@ -146,7 +314,7 @@ mod tests {
     #[test]
     fn out_of_range_value_is_refused() {
         let err = Scenario::parse(
-            "name = \"x\"\ninstruction = \"y\"\ntime_limit_s = -1\n",
+            &MINIMAL.replace("time_limit_s = 10", "time_limit_s = -1"),
             Path::new("t.toml"),
         )
         .unwrap_err()

@@ -19,8 +19,8 @@ pub struct ToolTarget {
     pub pos: [f64; 3],
     /// Approach direction (the site's x axis), unit vector in the world.
     pub approach: [f64; 3],
-    /// Closing direction (the site's z axis), unit vector in the world; `None` leaves
-    /// it free.
+    /// Closing direction (the site's z axis, either sign), unit vector in the world;
+    /// `None` leaves it free.
     pub closing: Option<[f64; 3]>,
 }
 
@@ -111,6 +111,8 @@ impl Twin {
             let mut e_rot = x_axis.cross(&approach);
             let mut rot_err = x_axis.angle(&approach);
             if let Some(c) = closing {
+                // the fingers are symmetric: the closing axis may point either way
+                let c = if z_axis.dot(&c) < 0.0 { -c } else { c };
                 e_rot += z_axis.cross(&c);
                 rot_err = rot_err.max(z_axis.angle(&c));
             }

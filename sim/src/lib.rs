@@ -19,7 +19,7 @@ pub mod twin;
 pub mod xml;
 
 pub use error::{Result, SimError};
-pub use scene::{ObjectSpec, SceneSpec, Shape};
+pub use scene::{FixtureSpec, ObjectSpec, SceneSpec, Shape};
 pub use twin::{JOINT_NAMES, Side, Twin};
 
 /// Re-export of the MuJoCo bindings, for callers that need raw access.

@@ -53,19 +53,117 @@ pub struct ObjectSpec {
     /// Sliding friction coefficient.
     #[serde(default = "default_friction")]
     pub friction: f64,
+    /// Rolling friction (m): how strongly a round object resists rolling.
+    #[serde(default = "default_rolling")]
+    pub rolling_friction: f64,
     /// RGBA colour.
     #[serde(default = "default_rgba")]
     pub rgba: [f64; 4],
     /// A static (welded) object instead of a free one.
     #[serde(default)]
     pub fixed: bool,
+    /// How it breaks or deforms (none: it is rigid and unbreakable).
+    #[serde(default)]
+    pub damage: Option<crate::damage::DamageModel>,
 }
 
 fn default_friction() -> f64 {
     0.8
 }
+fn default_rolling() -> f64 {
+    1e-4
+}
 fn default_rgba() -> [f64; 4] {
     [0.85, 0.55, 0.2, 1.0]
+}
+
+/// Static furniture of a task: where objects go.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum FixtureSpec {
+    /// An open-top box standing on the table: four walls around an inner footprint.
+    OpenBox {
+        name: String,
+        /// Centre of the footprint on the table (m).
+        centre: [f64; 2],
+        /// Inner length along x and y (m).
+        inner: [f64; 2],
+        /// Wall height (m).
+        wall_height: f64,
+        /// Wall thickness (m).
+        #[serde(default = "default_wall")]
+        wall_thickness: f64,
+    },
+}
+
+fn default_wall() -> f64 {
+    0.004
+}
+
+impl FixtureSpec {
+    fn validate(&self) -> Result<()> {
+        match self {
+            FixtureSpec::OpenBox {
+                name,
+                centre,
+                inner,
+                wall_height,
+                wall_thickness,
+            } => {
+                let ok = centre.iter().all(|v| v.is_finite())
+                    && inner.iter().all(|v| *v > 0.0 && *v < 1.0)
+                    && *wall_height > 0.0
+                    && *wall_height < 0.5
+                    && *wall_thickness > 0.0
+                    && *wall_thickness < 0.05;
+                if !ok {
+                    return Err(SimError::Invalid {
+                        what: format!("fixture `{name}`"),
+                        message: "open_box needs finite centre, 0 < inner < 1 m, 0 < wall_height < 0.5 m, 0 < wall_thickness < 0.05 m".into(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn elements(&self) -> Vec<Element> {
+        match self {
+            FixtureSpec::OpenBox {
+                name,
+                centre,
+                inner,
+                wall_height,
+                wall_thickness,
+            } => {
+                let (hx, hy, hz, t) = (
+                    inner[0] / 2.0,
+                    inner[1] / 2.0,
+                    wall_height / 2.0,
+                    *wall_thickness,
+                );
+                let walls = [
+                    ([centre[0] + hx + t / 2.0, centre[1]], [t / 2.0, hy + t]),
+                    ([centre[0] - hx - t / 2.0, centre[1]], [t / 2.0, hy + t]),
+                    ([centre[0], centre[1] + hy + t / 2.0], [hx, t / 2.0]),
+                    ([centre[0], centre[1] - hy - t / 2.0], [hx, t / 2.0]),
+                ];
+                walls
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (p, h))| {
+                        Element::new("geom")
+                            .attr("name", format!("{name}_wall_{k}"))
+                            .attr("type", "box")
+                            .attr("class", "static")
+                            .attr("pos", nums(&[p[0], p[1], hz]))
+                            .attr("size", nums(&[h[0], h[1], hz]))
+                            .attr("rgba", "0.55 0.4 0.25 1")
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// Primitive shapes, sizes in metres.
@@ -140,6 +238,15 @@ impl ObjectSpec {
         if !(self.friction >= 0.0) {
             return Err(bad(format!("friction {} must be >= 0", self.friction)));
         }
+        if !(self.rolling_friction >= 0.0 && self.rolling_friction < 0.1) {
+            return Err(bad(format!(
+                "rolling_friction {} must be in [0, 0.1)",
+                self.rolling_friction
+            )));
+        }
+        if let Some(d) = &self.damage {
+            d.validate().map_err(|e| bad(e.to_string()))?;
+        }
         Ok(())
     }
 
@@ -150,7 +257,10 @@ impl ObjectSpec {
             .attr("name", &self.name)
             .attr("mass", num(self.mass))
             .attr("class", "object")
-            .attr("friction", nums(&[self.friction, 0.005, 0.0001]))
+            .attr(
+                "friction",
+                nums(&[self.friction, 0.005, self.rolling_friction]),
+            )
             .attr("rgba", nums(&self.rgba));
         let mut body = Element::new("body")
             .attr("name", &self.name)
@@ -169,6 +279,7 @@ pub struct SceneSpec {
     /// The arms; empty for a bare table (used to compare renders).
     pub arms: Vec<ArmSpec>,
     pub objects: Vec<ObjectSpec>,
+    pub fixtures: Vec<FixtureSpec>,
     /// Largest image any camera will be asked for (sets MuJoCo's offscreen buffer).
     pub max_image: (u32, u32),
     pub timestep: f64,
@@ -194,6 +305,7 @@ impl SceneSpec {
         SceneSpec {
             arms: vec![ArmSpec::paper_left(&assets), ArmSpec::paper_right(&assets)],
             objects: vec![],
+            fixtures: vec![],
             max_image: DEFAULT_IMAGE,
             timestep: TIMESTEP,
             gravity: [0.0, 0.0, -9.81],
@@ -353,6 +465,10 @@ impl SceneSpec {
                 asset.push(tactile::skin_mesh_element());
             }
         }
+        for f in &self.fixtures {
+            f.validate()?;
+            world.children.extend(f.elements());
+        }
         for o in &self.objects {
             world.push(o.element());
         }
@@ -386,7 +502,7 @@ pub fn defaults() -> Element {
                 Element::new("geom")
                     .attr("contype", "2")
                     .attr("conaffinity", "7")
-                    .attr("condim", "4"),
+                    .attr("condim", "6"),
             ),
         )
         .child(

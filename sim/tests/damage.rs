@@ -21,8 +21,10 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
         pos,
         yaw: 0.0,
         friction: 0.8,
+        rolling_friction: 1e-4,
         rgba: [0.9, 0.9, 0.8, 1.0],
         fixed: false,
+        damage: None,
     }
 }
 

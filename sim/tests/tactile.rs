@@ -266,8 +266,10 @@ fn a_held_50_g_box_loads_both_pads_alike() {
         pos,
         yaw: 0.0,
         friction: 0.8,
+        rolling_friction: 1e-4,
         rgba: [0.2, 0.5, 0.9, 1.0],
         fixed: false,
+        damage: None,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut tac = TactileArray::new(&twin, TactileConfig::default()).unwrap();

@@ -1,0 +1,386 @@
+//! The scripted expert: reach, grasp with a regulated force, lift, carry, place,
+//! release, on the twin's own kinematics (inverse kinematics on MuJoCo's Jacobians)
+//! and the pads' solved normal forces.
+//!
+//! Fault settings make the paper's faulty episodes:
+//! - `over-squeeze`: after contact the gripper keeps closing to its limit (the servo's
+//!   58.8 N), well past the object's strength;
+//! - `under-grip`: the grip is regulated to a twentieth of the expert's force, too
+//!   little to hold the object against gravity, so it slips or drops on the lift.
+
+use haptic_sim::kinematics::ToolTarget;
+use haptic_sim::{Shape, Side};
+use serde::Serialize;
+
+use crate::episode::{Episode, Outcome};
+use crate::error::{EvalError, Result};
+use crate::scenario::{Approach, Scenario};
+
+/// Faults injected into the expert.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fault {
+    #[default]
+    None,
+    OverSqueeze,
+    UnderGrip,
+    /// One of the two faults, drawn from the episode's seed (even: over-squeeze).
+    Mix,
+}
+
+impl Fault {
+    /// The concrete fault of a seed (resolves `Mix`).
+    pub fn for_seed(self, seed: u64) -> Fault {
+        match self {
+            Fault::Mix if seed.is_multiple_of(2) => Fault::OverSqueeze,
+            Fault::Mix => Fault::UnderGrip,
+            f => f,
+        }
+    }
+}
+
+impl std::str::FromStr for Fault {
+    type Err = EvalError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "none" => Ok(Fault::None),
+            "over-squeeze" => Ok(Fault::OverSqueeze),
+            "under-grip" => Ok(Fault::UnderGrip),
+            "mix" => Ok(Fault::Mix),
+            other => Err(EvalError::Invalid(format!(
+                "unknown fault `{other}` (allowed: none, over-squeeze, under-grip, mix)"
+            ))),
+        }
+    }
+}
+
+/// The left arm's resting pose (servo radians): folded back, out of the way.
+pub const LEFT_HOME: [f64; 6] = [0.0, -1.5, 1.4, 0.9, 0.0, 0.0];
+
+/// Downward tilt of the side approach (rad).
+const SIDE_TILT: f64 = 0.7;
+
+/// Cartesian speed of the tool (m/s).
+const SPEED: f64 = 0.12;
+/// Servo closing step per control tick while seeking the grip force (rad).
+const CLOSE_STEP: f64 = 0.004;
+
+struct Run {
+    ep: Episode,
+    /// Right arm joint seed and current targets (servo radians).
+    q: [f64; 5],
+    grip: f64,
+    open: f64,
+    approach: [f64; 3],
+    closing: [f64; 3],
+    force_goal: f64,
+    fault: Fault,
+    /// Object position relative to the tool when the grasp closed.
+    held_offset: Option<[f64; 3]>,
+    drop: bool,
+    slip: bool,
+    /// The arm's base position, for side grasps (approach recomputed radially).
+    side_base: Option<[f64; 3]>,
+}
+
+/// Side approach at `p`: outwards from the arm's base, tilted down so the wrist stays
+/// above the table near the base.
+fn side_approach(base: [f64; 3], p: [f64; 3]) -> [f64; 3] {
+    let (dx, dy) = (p[0] - base[0], p[1] - base[1]);
+    let n = (dx * dx + dy * dy).sqrt().max(1e-9);
+    let (c, s) = (SIDE_TILT.cos(), SIDE_TILT.sin());
+    [c * dx / n, c * dy / n, -s]
+}
+
+impl Run {
+    fn tool(&self) -> Result<[f64; 3]> {
+        Ok(self.ep.twin.tool_pose(Side::Right)?.0)
+    }
+
+    fn targets(&self) -> [f64; 6] {
+        [
+            self.q[0], self.q[1], self.q[2], self.q[3], self.q[4], self.grip,
+        ]
+    }
+
+    fn tick(&mut self) -> Result<()> {
+        let t = self.targets();
+        self.ep.tick(Some(LEFT_HOME), t)?;
+        self.watch_grasp()
+    }
+
+    /// While holding: has the object slid or left the grasp?
+    fn watch_grasp(&mut self) -> Result<()> {
+        let Some(off) = self.held_offset else {
+            return Ok(());
+        };
+        let tool = self.tool()?;
+        let obj = self.ep.object_pos(&self.ep.scenario.task.object.clone())?;
+        let d = ((obj[0] - tool[0] - off[0]).powi(2)
+            + (obj[1] - tool[1] - off[1]).powi(2)
+            + (obj[2] - tool[2] - off[2]).powi(2))
+        .sqrt();
+        if d > 0.01 {
+            self.slip = true;
+        }
+        if d > 0.04 {
+            self.drop = true;
+        }
+        Ok(())
+    }
+
+    /// Regulates the grip towards the force goal (or squeezes, for the fault).
+    fn regulate(&mut self) {
+        let f = self.ep.grip_force();
+        let [fa, fb] = self.ep.pad_forces();
+        if fa.min(fb) < (0.5 * self.force_goal).min(0.2) {
+            // not held between both pads yet: close quickly
+            self.grip = (self.grip - 4.0 * CLOSE_STEP).max(0.0);
+        } else if self.fault == Fault::OverSqueeze {
+            self.grip = (self.grip - 3.0 * CLOSE_STEP).max(0.0);
+        } else if f < self.force_goal {
+            self.grip = (self.grip - CLOSE_STEP).max(0.0);
+        } else if f > 1.3 * self.force_goal {
+            self.grip += 0.5 * CLOSE_STEP;
+        }
+    }
+
+    /// Moves the tool in a straight line to `goal` (joint targets from IK each tick).
+    fn move_to(&mut self, goal: [f64; 3], holding: bool) -> Result<()> {
+        let start = self.tool()?;
+        let dist = ((goal[0] - start[0]).powi(2)
+            + (goal[1] - start[1]).powi(2)
+            + (goal[2] - start[2]).powi(2))
+        .sqrt();
+        let ticks = ((dist / SPEED) * self.ep.scenario.control_hz)
+            .ceil()
+            .max(8.0) as usize;
+        for k in 1..=ticks {
+            let a = k as f64 / ticks as f64;
+            let s = a * a * (3.0 - 2.0 * a);
+            let p = [0, 1, 2].map(|i| start[i] + s * (goal[i] - start[i]));
+            self.aim(p)?;
+            if holding {
+                self.regulate();
+            }
+            self.tick()?;
+            if self.ep.timed_out() {
+                break;
+            }
+        }
+        // settle on the goal
+        for _ in 0..6 {
+            if holding {
+                self.regulate();
+            }
+            self.tick()?;
+        }
+        Ok(())
+    }
+
+    /// Moves in joint space to the IK solution at `goal` (for the first reach, when
+    /// the tool must also turn to the grasp orientation).
+    fn move_joints_to(&mut self, goal: [f64; 3]) -> Result<()> {
+        let target = ToolTarget {
+            pos: goal,
+            approach: self.approach,
+            closing: Some(self.closing),
+        };
+        let seeds = [
+            self.q,
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.3, 0.0, 1.2, 1.5],
+            [0.0, 0.3, 0.0, 1.2, -1.5],
+            [0.0, -0.3, 0.8, 0.5, 1.5],
+        ];
+        let mut best: Option<haptic_sim::kinematics::IkSolution> = None;
+        for seed in seeds {
+            let sol = self
+                .ep
+                .twin
+                .solve_ik_best_effort(Side::Right, &target, Some(seed))?;
+            if best.is_none_or(|b| sol.pos_err + 0.05 * sol.rot_err < b.pos_err + 0.05 * b.rot_err)
+            {
+                best = Some(sol);
+            }
+        }
+        let sol = best.ok_or_else(|| EvalError::Invalid("expert: no IK seed".into()))?;
+        if sol.pos_err > 0.003 || sol.rot_err > 0.05 {
+            return Err(EvalError::Invalid(format!(
+                "expert: pre-grasp {goal:?} out of reach ({:.1} mm, {:.1} deg off)",
+                sol.pos_err * 1e3,
+                sol.rot_err.to_degrees()
+            )));
+        }
+        let start = self.q;
+        let ticks = (1.5 * self.ep.scenario.control_hz) as usize;
+        for k in 1..=ticks {
+            let a = k as f64 / ticks as f64;
+            let s = a * a * (3.0 - 2.0 * a);
+            self.q = std::array::from_fn(|i| start[i] + s * (sol.q[i] - start[i]));
+            self.tick()?;
+        }
+        for _ in 0..6 {
+            self.tick()?;
+        }
+        Ok(())
+    }
+
+    fn aim(&mut self, p: [f64; 3]) -> Result<()> {
+        if let Some(base) = self.side_base {
+            // a side grasp stays radial: the arm's vertical plane turns with the pan
+            self.approach = side_approach(base, p);
+            self.closing = closing_axis(&Shape::Sphere { radius: 0.0 }, 0.0, self.approach);
+        }
+        let target = ToolTarget {
+            pos: p,
+            approach: self.approach,
+            closing: Some(self.closing),
+        };
+        let sol = self
+            .ep
+            .twin
+            .solve_ik_best_effort(Side::Right, &target, Some(self.q))?;
+        if sol.pos_err > 0.01 {
+            return Err(EvalError::Invalid(format!(
+                "expert: tool target {p:?} out of reach ({:.1} mm off)",
+                sol.pos_err * 1e3
+            )));
+        }
+        self.q = sol.q;
+        Ok(())
+    }
+}
+
+/// Horizontal unit vector of the object's axis with the smaller extent, or the
+/// direction across the approach for round objects.
+fn closing_axis(shape: &Shape, yaw: f64, approach: [f64; 3]) -> [f64; 3] {
+    match shape {
+        Shape::Box { size } => {
+            // local x or y, whichever is shorter, turned by yaw
+            let (c, s) = (yaw.cos(), yaw.sin());
+            if size[0] <= size[1] {
+                [c, s, 0.0]
+            } else {
+                [-s, c, 0.0]
+            }
+        }
+        _ => {
+            let (ax, ay) = (approach[0], approach[1]);
+            let n = (ax * ax + ay * ay).sqrt();
+            if n < 1e-9 {
+                [0.0, 1.0, 0.0]
+            } else {
+                [-ay / n, ax / n, 0.0]
+            }
+        }
+    }
+}
+
+/// Runs the scripted expert on `scenario` for `seed`, with an optional fault.
+pub fn run_expert(scenario: &Scenario, seed: u64, fault: Fault) -> Result<Outcome> {
+    let fault = fault.for_seed(seed);
+    let ep = Episode::new(scenario, seed)?;
+    let obj = ep.task_object().clone();
+    let exp = scenario.expert.clone();
+    let (base, _) = ep.twin.base_pose(Side::Right)?;
+    let open = ep.twin.target_ranges(Side::Right)?[5][1];
+    let approach = match exp.approach {
+        Approach::Side => side_approach(base, obj.pos),
+        Approach::Top => [0.0, 0.0, -1.0],
+    };
+    let closing = closing_axis(&obj.shape, obj.yaw, approach);
+    let force_goal = match fault {
+        Fault::UnderGrip => exp.grip_force_n / 20.0,
+        _ => exp.grip_force_n,
+    };
+    let q0 = ep.twin.joint_positions(Side::Right)?;
+    let mut run = Run {
+        ep,
+        q: [q0[0], q0[1], q0[2], q0[3], q0[4]],
+        grip: open,
+        open,
+        approach,
+        closing,
+        force_goal,
+        fault,
+        held_offset: None,
+        drop: false,
+        slip: false,
+        side_base: (exp.approach == Approach::Side).then_some(base),
+    };
+    let grasp = [obj.pos[0], obj.pos[1], exp.grasp_height_m];
+    // open to the object's width plus 8 mm a side
+    let half_width = match &obj.shape {
+        Shape::Box { size } => 0.5 * size[0].min(size[1]),
+        Shape::Cylinder { radius, .. } | Shape::Capsule { radius, .. } => *radius,
+        Shape::Sphere { radius } => *radius,
+        Shape::Ellipsoid { radii } => radii[0].max(radii[1]),
+    };
+    run.grip = ((half_width + 0.008) / haptic_sim::robot::PINION_RADIUS).min(open);
+    let standoff = match exp.approach {
+        Approach::Side => 0.07,
+        Approach::Top => 0.04,
+    };
+    let pre = [0, 1, 2].map(|i| grasp[i] - standoff * approach[i]);
+
+    // reach: first to the pre-grasp, then straight in
+    run.move_joints_to(pre)?;
+    run.move_to(grasp, false)?;
+    // grasp: close until the pads carry the force goal (or the fault's squeeze)
+    let mut settled = 0;
+    for _ in 0..(3.0 * scenario.control_hz) as usize {
+        run.regulate();
+        run.tick()?;
+        let f = run.ep.grip_force();
+        if f >= 0.9 * run.force_goal && f <= 1.3 * run.force_goal {
+            settled += 1;
+        }
+        if settled >= 8 || (fault == Fault::OverSqueeze && run.grip <= 0.0) {
+            break;
+        }
+    }
+    let tool = run.tool()?;
+    let o = run.ep.object_pos(&obj.name)?;
+    let debug = std::env::var_os("HAPTIC_TWIN_DEBUG_EXPERT").is_some();
+    if debug {
+        eprintln!(
+            "grasp: tool {tool:?} object {o:?} grip cmd {:.3} force {:.2} N",
+            run.grip,
+            run.ep.grip_force()
+        );
+    }
+    run.held_offset = Some([o[0] - tool[0], o[1] - tool[1], o[2] - tool[2]]);
+    // lift, carry, lower
+    let lifted = [grasp[0], grasp[1], grasp[2] + exp.lift_m];
+    run.move_to(lifted, true)?;
+    let t = scenario.task.target_centre;
+    run.move_to([t[0], t[1], lifted[2]], true)?;
+    run.move_to([t[0], t[1], grasp[2] + 0.004], true)?;
+    if debug {
+        eprintln!(
+            "placed: tool {:?} object {:?} force {:.2} N slip {} drop {}",
+            run.tool()?,
+            run.ep.object_pos(&obj.name)?,
+            run.ep.grip_force(),
+            run.slip,
+            run.drop
+        );
+    }
+    // release and retreat
+    run.held_offset = None;
+    run.grip = run.open;
+    for _ in 0..12 {
+        run.tick()?;
+    }
+    let here = run.tool()?;
+    let away = match exp.approach {
+        Approach::Side => [0, 1, 2].map(|i| here[i] - standoff * run.approach[i]),
+        Approach::Top => [here[0], here[1], here[2] + 0.04],
+    };
+    run.move_to(away, false)?;
+    for _ in 0..15 {
+        run.tick()?;
+    }
+    run.ep.judge(run.drop, run.slip)
+}
