@@ -14,6 +14,9 @@ use serde::Serialize;
 use crate::error::Result;
 use crate::scenario::Scenario;
 
+/// A carton counts as open past this lid angle (rad, 60°).
+pub const LID_OPEN: f64 = std::f64::consts::FRAC_PI_3;
+
 /// Per-step record of the task object's damage value (0..1).
 pub type DamageTrace = Vec<f32>;
 
@@ -145,6 +148,14 @@ impl Episode {
         Ok((v[3] * v[3] + v[4] * v[4] + v[5] * v[5]).sqrt())
     }
 
+    /// Opening angle of an egg carton's lid (rad; 0 closed).
+    pub fn lid_angle(&self, carton: &str) -> Result<f64> {
+        let j = self
+            .twin
+            .id(MjtObjBase::mjOBJ_JOINT, &format!("{carton}_lid_hinge"))?;
+        Ok(self.twin.data().qpos()[self.twin.model().jnt_qposadr()[j] as usize])
+    }
+
     /// Normal force on each pad in the latest frame (N).
     pub fn pad_forces(&self) -> [f64; 2] {
         self.last_frame
@@ -216,6 +227,10 @@ impl Episode {
             .as_ref()
             .is_some_and(|s| s.integrity != Integrity::Intact);
         let resting = speed < 0.05 && pos[2] < obj.pos[2] + 0.02;
+        let lid_open = match &t.lid {
+            Some(c) => self.lid_angle(c)? > LID_OPEN,
+            None => true,
+        };
         let reason = if damaged {
             state
                 .and_then(|s| s.reason)
@@ -224,6 +239,8 @@ impl Episode {
             "dropped before release".into()
         } else if slip {
             "slipped in the grasp".into()
+        } else if !lid_open {
+            "the carton was not opened".into()
         } else if !inside {
             format!(
                 "misplaced: ended at ({:.3}, {:.3}), target ({:.3}, {:.3}) +- ({:.3}, {:.3})",
@@ -247,7 +264,13 @@ impl Episode {
         Ok(Outcome {
             scenario: self.scenario.name.clone(),
             seed: self.seed,
-            success: !damaged && !drop && !slip && inside && resting && !self.timed_out(),
+            success: !damaged
+                && !drop
+                && !slip
+                && lid_open
+                && inside
+                && resting
+                && !self.timed_out(),
             drop,
             slip,
             damage: damaged,

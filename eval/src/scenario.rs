@@ -55,6 +55,10 @@ pub struct TaskSpec {
     pub target_centre: [f64; 2],
     /// Half extents of the target region (m): the object's centre must end inside.
     pub target_half: [f64; 2],
+    /// An egg carton (fixture name) whose lid must end open: the left arm opens it
+    /// first.
+    #[serde(default)]
+    pub lid: Option<String>,
 }
 
 /// Per-episode randomisation, drawn from the episode's seed.
@@ -230,6 +234,22 @@ impl Scenario {
                 "key `expert.lift_m`: {} is out of range (allowed: 0..0.2)",
                 e.lift_m
             ));
+        }
+        if let Some(lid) = &self.task.lid {
+            let cartons: Vec<&str> = self
+                .fixtures
+                .iter()
+                .filter_map(|f| match f {
+                    FixtureSpec::EggCarton { name, .. } => Some(name.as_str()),
+                    _ => None,
+                })
+                .collect();
+            if !cartons.contains(&lid.as_str()) {
+                return Err(format!(
+                    "key `task.lid`: `{lid}` is not an egg_carton fixture (allowed: {})",
+                    cartons.join(", ")
+                ));
+            }
         }
         if !self.objects.iter().any(|o| o.name == self.task.object) {
             let names: Vec<&str> = self.objects.iter().map(|o| o.name.as_str()).collect();

@@ -17,8 +17,9 @@ use crate::twin::{Side, Twin};
 pub struct ToolTarget {
     /// Tool point position in the world (m).
     pub pos: [f64; 3],
-    /// Approach direction (the site's x axis), unit vector in the world.
-    pub approach: [f64; 3],
+    /// Approach direction (the site's x axis), unit vector in the world; `None`
+    /// leaves the orientation free (position only).
+    pub approach: Option<[f64; 3]>,
     /// Closing direction (the site's z axis, either sign), unit vector in the world;
     /// `None` leaves it free.
     pub closing: Option<[f64; 3]>,
@@ -87,7 +88,7 @@ impl Twin {
             Some(s) => s,
             None => std::array::from_fn(|i| data.qpos()[qadr[i]]),
         };
-        let approach = Vector3::from(target.approach).normalize();
+        let approach = target.approach.map(|a| Vector3::from(a).normalize());
         let closing = target.closing.map(|c| Vector3::from(c).normalize());
         let goal = Vector3::from(target.pos);
         let nv = data.model().ffi().nv as usize;
@@ -108,8 +109,10 @@ impl Twin {
             let (x_axis, z_axis) = (r.column(0).into_owned(), r.column(2).into_owned());
             // errors: position, then rotation vectors that turn the axes onto the goals
             let e_pos = goal - p;
-            let mut e_rot = x_axis.cross(&approach);
-            let mut rot_err = x_axis.angle(&approach);
+            let (mut e_rot, mut rot_err) = match approach {
+                Some(a) => (x_axis.cross(&a), x_axis.angle(&a)),
+                None => (Vector3::zeros(), 0.0),
+            };
             if let Some(c) = closing {
                 // the fingers are symmetric: the closing axis may point either way
                 let c = if z_axis.dot(&c) < 0.0 { -c } else { c };

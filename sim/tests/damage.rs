@@ -39,7 +39,7 @@ fn squeeze(shape: Shape, model: DamageModel, until: f64) -> (DamageState, Vec<f6
     let tool = [0.25, -0.15, 0.06];
     let target = ToolTarget {
         pos: tool,
-        approach: [0.0, 0.0, -1.0],
+        approach: Some([0.0, 0.0, -1.0]),
         closing: Some([0.0, 1.0, 0.0]),
     };
     let ik = probe.solve_ik(Side::Right, &target, None).unwrap();

@@ -276,7 +276,7 @@ fn a_held_50_g_box_loads_both_pads_alike() {
     let down = [0.0, 0.0, -1.0];
     let target = |z: f64| ToolTarget {
         pos: [pos[0], pos[1], z],
-        approach: down,
+        approach: Some(down),
         closing: Some([0.0, 1.0, 0.0]),
     };
     let above = twin.solve_ik(Side::Right, &target(0.07), None).unwrap();
