@@ -287,7 +287,7 @@ fn scale_strength(d: &mut haptic_sim::damage::DamageModel, k: f64) {
     use haptic_sim::damage::DamageModel::*;
     match d {
         Brittle { strength_n, .. } => *strength_n *= k,
-        Crushable { crack_n } => *crack_n *= k,
+        Crushable { crack_n, .. } => *crack_n *= k,
         ElasticPlastic { yield_n, .. } => *yield_n *= k,
     }
 }

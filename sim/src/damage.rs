@@ -19,7 +19,8 @@
 //! - [`DamageModel::Brittle`] (the egg): elastic up to rupture, breaks when the load
 //!   exceeds its strength (lower, by `concentrated_factor`, when something other than a
 //!   flat pad or the table presses on it) or when it lands faster than `impact_speed`;
-//! - [`DamageModel::Crushable`] (the waffles): cracks when the load exceeds `crack_n`;
+//! - [`DamageModel::Crushable`] (the waffles): cracks when the load exceeds `crack_n`
+//!   (less, by `concentrated_factor`, under an edge or a jaw);
 //! - [`DamageModel::ElasticPlastic`] (the jar): springs back below `yield_n`; above it
 //!   the wall takes a permanent dent of `plastic_m_per_n` per newton beyond yield (the
 //!   largest load so far sets it), and the jar's geometry shrinks accordingly.
@@ -45,8 +46,12 @@ pub enum DamageModel {
     },
     /// A brittle product that cracks or crumbles (packaged waffles).
     Crushable {
-        /// Compressive load that cracks it (N).
+        /// Compressive load that cracks it under a distributed load (N).
         crack_n: f64,
+        /// Multiplier for concentrated loads (edges, jaws), in (0, 1]: peak pressure,
+        /// not total force, breaks a wafer.
+        #[serde(default = "one")]
+        concentrated_factor: f64,
     },
     /// A wall that yields and keeps a dent (plastic jar).
     ElasticPlastic {
@@ -86,9 +91,19 @@ impl DamageModel {
                     return Err(bad("impact_speed_m_s", impact_speed_m_s, "> 0"));
                 }
             }
-            DamageModel::Crushable { crack_n } => {
+            DamageModel::Crushable {
+                crack_n,
+                concentrated_factor,
+            } => {
                 if !(crack_n > 0.0 && crack_n.is_finite()) {
                     return Err(bad("crack_n", crack_n, "> 0"));
+                }
+                if !(concentrated_factor > 0.0 && concentrated_factor <= 1.0) {
+                    return Err(bad(
+                        "concentrated_factor",
+                        concentrated_factor,
+                        "0 < x <= 1",
+                    ));
                 }
             }
             DamageModel::ElasticPlastic {
@@ -109,6 +124,10 @@ impl DamageModel {
         }
         Ok(())
     }
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// The object's condition.
@@ -239,10 +258,18 @@ impl DamageTracker {
                     fail(s, format!("cracked on impact at {landing_speed:.2} m/s"));
                 }
             }
-            DamageModel::Crushable { crack_n } => {
-                s.damage = s.damage.max((load / crack_n).min(1.0));
-                if load >= crack_n {
-                    fail(s, format!("cracked: {load:.1} N over {crack_n:.1} N"));
+            DamageModel::Crushable {
+                crack_n,
+                concentrated_factor,
+            } => {
+                let crack = if concentrated {
+                    crack_n * concentrated_factor
+                } else {
+                    crack_n
+                };
+                s.damage = s.damage.max((load / crack).min(1.0));
+                if load >= crack {
+                    fail(s, format!("cracked: {load:.1} N over {crack:.1} N"));
                 }
             }
             DamageModel::ElasticPlastic {

@@ -143,7 +143,10 @@ fn jar_dent_grows_with_squeeze_force_beyond_yield() {
 
 #[test]
 fn waffles_survive_a_gentle_grasp_and_crack_above_threshold() {
-    let waffle = DamageModel::Crushable { crack_n: 15.0 };
+    let waffle = DamageModel::Crushable {
+        crack_n: 15.0,
+        concentrated_factor: 0.5,
+    };
     let shape = Shape::Box {
         size: [0.02, 0.04, 0.03],
     };
