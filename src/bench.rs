@@ -107,16 +107,29 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
             pads["pads_on_steps_per_s"].as_f64().unwrap_or(0.0)
         );
         say!(
-            "  time ratio on/off {:.3}",
-            pads["on_over_off_time_ratio"].as_f64().unwrap_or(0.0)
+            "  time ratio on/off {:.3} (gripper open, no contact: {:.3})",
+            pads["on_over_off_time_ratio"].as_f64().unwrap_or(0.0),
+            pads["open_gripper_on_over_off_time_ratio"]
+                .as_f64()
+                .unwrap_or(0.0)
         );
     }
     Ok(())
 }
 
 /// Twin stepping with the pads' sensors and 120 Hz sampling on vs a scene without
-/// them, both with the right gripper squeezing a box so the sensors have work to do.
+/// them: with the right gripper squeezing a box, so that both skins are loaded at
+/// every sample (the worst case), and with the gripper open (free motion).
 fn pads_on_off(seconds: f64) -> Result<serde_json::Value> {
+    let mut squeeze = pads_on_off_case(seconds, 0.6)?;
+    let open = pads_on_off_case(seconds, 1.8)?;
+    squeeze["open_gripper_on_over_off_time_ratio"] = open["on_over_off_time_ratio"].clone();
+    Ok(squeeze)
+}
+
+/// One on/off comparison with the gripper commanded to `grip` (servo rad; contact
+/// with the box at 0.8).
+fn pads_on_off_case(seconds: f64, grip: f64) -> Result<serde_json::Value> {
     use haptic_sim::tactile::{TactileArray, TactileConfig};
     use haptic_sim::{ObjectSpec, Shape, Side};
     let build = |tactile: bool| -> Result<Twin> {
@@ -144,7 +157,7 @@ fn pads_on_off(seconds: f64) -> Result<serde_json::Value> {
         q[5] = 0.045;
         twin.set_joint_positions(Side::Right, q)?;
         let mut t = twin.targets(Side::Right)?;
-        t[5] = 0.6; // past contact (0.8 rad): a firm squeeze
+        t[5] = grip;
         twin.set_targets(Side::Right, t)?;
         twin.step_n(600);
         twin.check_stable()?;
