@@ -90,19 +90,8 @@ impl ProbeShape {
 /// The probe scene as MJCF.
 pub fn probe_mjcf(shape: ProbeShape) -> String {
     let mut root = Element::new("mujoco").attr("model", "tactile-probe");
-    root.push(
-        Element::new("compiler")
-            .attr("angle", "radian")
-            .attr("autolimits", "true"),
-    );
-    root.push(
-        Element::new("option")
-            .attr("timestep", num(TIMESTEP))
-            .attr("gravity", "0 0 0")
-            .attr("integrator", "implicitfast")
-            .attr("cone", "elliptic")
-            .attr("impratio", "10"),
-    );
+    root.children
+        .extend(scene::physics_elements(TIMESTEP, [0.0; 3]));
     root.push(scene::defaults());
     root.push(Element::new("asset").child(tactile::skin_mesh_element()));
     let mut world = Element::new("worldbody");

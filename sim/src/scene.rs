@@ -470,19 +470,8 @@ impl SceneSpec {
         }
         let (w, h) = self.max_image;
         let mut root = Element::new("mujoco").attr("model", "haptic-twin");
-        root.push(
-            Element::new("compiler")
-                .attr("angle", "radian")
-                .attr("autolimits", "true"),
-        );
-        root.push(
-            Element::new("option")
-                .attr("timestep", num(self.timestep))
-                .attr("gravity", nums(&self.gravity))
-                .attr("integrator", "implicitfast")
-                .attr("cone", "elliptic")
-                .attr("impratio", "10"),
-        );
+        root.children
+            .extend(physics_elements(self.timestep, self.gravity));
         root.push(
             Element::new("visual")
                 .child(
@@ -604,6 +593,22 @@ impl SceneSpec {
         }
         Ok(root)
     }
+}
+
+/// The `<compiler>` and `<option>` elements every scene of ours shares: radians,
+/// implicitfast, elliptic cones with impratio 10.
+pub fn physics_elements(timestep: f64, gravity: [f64; 3]) -> [Element; 2] {
+    [
+        Element::new("compiler")
+            .attr("angle", "radian")
+            .attr("autolimits", "true"),
+        Element::new("option")
+            .attr("timestep", num(timestep))
+            .attr("gravity", nums(&gravity))
+            .attr("integrator", "implicitfast")
+            .attr("cone", "elliptic")
+            .attr("impratio", "10"),
+    ]
 }
 
 /// The contact classes: `static`, `object`, `robot` and its `pad`.
