@@ -4,9 +4,13 @@
 //! Each finger pad (a URDF collision named `pad`, a box) carries a *skin*: a massless,
 //! non-colliding mesh geom whose first 100 vertices are the taxel centres on the pad's
 //! sensing face (the box face whose outward normal is the pad geom's local −x, i.e.
-//! towards the grasp), 2 mm apart. MuJoCo's native `<tactile>` sensor samples, at every
-//! vertex, how deep any geom touching the finger reaches past it (signed-distance
-//! queries) and the slip speed along the face. The taxel vertices sit 1 mm in front
+//! towards the grasp), 2 mm apart, with MuJoCo's native `<tactile>` sensor on it: at
+//! every vertex, how deep a geom touching the pad reaches past it (signed-distance
+//! queries). MuJoCo's evaluation of the two skins costs about 11 µs per 120 Hz sample,
+//! which alone put the pads over their 15% budget, so for primitive counterparts
+//! (box, sphere, capsule, cylinder, ellipsoid, plane: every object of the tasks) the
+//! same signed distances are computed here at the same vertices; the native sensor is
+//! evaluated, on the sampling step only, when a mesh touches a pad. The taxel vertices sit 1 mm in front
 //! of the collision face ([`REACH`], the elastomer's reach); four more vertices 1 mm
 //! behind the face's corners give the mesh the volume MuJoCo needs and are ignored.
 //!
@@ -63,6 +67,9 @@ pub const SKIN_VERTICES: usize = ROWS * COLS + 4;
 
 /// One pad's map: `[row][column]`.
 pub type PadMap = [[f32; COLS]; ROWS];
+
+/// One pad's taxel depths (m): `[row][column]`.
+pub type DepthMap = [[f64; COLS]; ROWS];
 
 /// The right gripper's pad links, pad 0 then pad 1.
 pub const PAD_LINKS: [&str; 2] = ["finger_a_pad", "finger_b_pad"];
@@ -338,6 +345,94 @@ impl TactileFrame {
     }
 }
 
+/// Depth (m) by which the geoms `others` reach past each of a pad's taxels, from our
+/// own signed-distance queries (as the native sensor: minus the signed distance of
+/// the taxel to the body). `None` when one of them is not a primitive.
+fn primitive_depths(twin: &Twin, pad: &PadHandle, others: &[usize]) -> Option<[[f64; COLS]; ROWS]> {
+    if !others
+        .iter()
+        .all(|g| primitive_sdf(twin, *g, [0.0; 3]).is_some())
+    {
+        return None;
+    }
+    let world = taxels_in_world(twin, pad);
+    let mut depth = [[0.0f64; COLS]; ROWS];
+    for (i, row) in depth.iter_mut().enumerate() {
+        for (j, d) in row.iter_mut().enumerate() {
+            let x = world[i * COLS + j];
+            for g in others {
+                if let Some(s) = primitive_sdf(twin, *g, x) {
+                    *d = d.max(-s);
+                }
+            }
+        }
+    }
+    Some(depth)
+}
+
+/// Unit normal of the taxel grid, out of the pad face.
+fn face_normal(world: &[[f64; 3]; ROWS * COLS]) -> Vector3<f64> {
+    let (a, b, c) = (
+        Vector3::from(world[0]),
+        Vector3::from(world[COLS - 1]),
+        Vector3::from(world[(ROWS - 1) * COLS]),
+    );
+    // columns run from a to b, rows from a to c; the face looks along (b - a) x (a - c)
+    (b - a).cross(&(a - c)).normalize()
+}
+
+/// World positions (m) of a pad's taxels, row-major.
+fn taxels_in_world(twin: &Twin, pad: &PadHandle) -> [[f64; 3]; ROWS * COLS] {
+    let d = twin.data();
+    let pos = Vector3::from(d.geom_xpos()[pad.skin]);
+    let rot = Matrix3::from_row_slice(&d.geom_xmat()[pad.skin]);
+    std::array::from_fn(|v| (pos + rot * Vector3::from(pad.taxels[v])).into())
+}
+
+/// Signed distance (m, negative inside) from world point `x` to geom `g`, for the
+/// primitive shapes; `None` for meshes, height fields and SDF plugins (the native
+/// sensor covers those). The ellipsoid's is the usual first-order estimate, exact on
+/// its surface.
+fn primitive_sdf(twin: &Twin, g: usize, x: [f64; 3]) -> Option<f64> {
+    let m = twin.model();
+    let d = twin.data();
+    let size = m.geom_size()[g];
+    let pos = Vector3::from(d.geom_xpos()[g]);
+    let rot = Matrix3::from_row_slice(&d.geom_xmat()[g]);
+    let p = rot.transpose() * (Vector3::from(x) - pos);
+    let kind = m.geom_type()[g];
+    Some(match kind {
+        MjtGeomBase::mjGEOM_PLANE => p.z,
+        MjtGeomBase::mjGEOM_SPHERE => p.norm() - size[0],
+        MjtGeomBase::mjGEOM_CAPSULE => {
+            let z = p.z.clamp(-size[1], size[1]);
+            (p - Vector3::new(0.0, 0.0, z)).norm() - size[0]
+        }
+        MjtGeomBase::mjGEOM_CYLINDER => {
+            let (r, h) = (
+                (p.x * p.x + p.y * p.y).sqrt() - size[0],
+                p.z.abs() - size[1],
+            );
+            r.max(h).min(0.0) + (r.max(0.0).powi(2) + h.max(0.0).powi(2)).sqrt()
+        }
+        MjtGeomBase::mjGEOM_BOX => {
+            let q = p.abs() - Vector3::from(size);
+            q.map(|v| v.max(0.0)).norm() + q.x.max(q.y).max(q.z).min(0.0)
+        }
+        MjtGeomBase::mjGEOM_ELLIPSOID => {
+            let r = Vector3::from(size);
+            let k0 = p.component_div(&r).norm();
+            let k1 = p.component_div(&r.component_mul(&r)).norm();
+            if k1 < 1e-12 {
+                -r.min()
+            } else {
+                k0 * (k0 - 1.0) / k1
+            }
+        }
+        _ => return None,
+    })
+}
+
 /// Convolves a map with the 5-tap kernel along rows and then columns (zero outside).
 fn separable_blur(map: &[[f64; COLS]; ROWS], k: &[f64; 5]) -> [[f64; COLS]; ROWS] {
     let mut rows = [[0.0; COLS]; ROWS];
@@ -493,6 +588,8 @@ struct PadHandle {
     skin: usize,
     /// `sensordata` address of the tactile sensor.
     adr: usize,
+    /// Taxel positions in the skin geom's compiled frame (MuJoCo recentres meshes), m.
+    taxels: [[f64; 3]; ROWS * COLS],
 }
 
 /// The two pads' sensor: reads MuJoCo's tactile output, applies the elastomer and the
@@ -505,6 +602,9 @@ pub struct TactileArray {
     /// 1-D Gaussian weights for offsets -2..=2 taxels.
     kernel: [f64; 5],
     clock: SampleClock,
+    /// Frames whose depths came from MuJoCo's native sensor (a non-primitive body
+    /// touched a pad).
+    native_reads: u64,
 }
 
 impl TactileArray {
@@ -528,10 +628,15 @@ impl TactileArray {
                     ),
                 });
             }
+            let skin = object_id(m, MjtObjBase::mjOBJ_GEOM, &format!("right_{link}_skin"))?;
+            let mesh = m.geom_dataid()[skin] as usize;
+            let first = m.mesh_vertadr()[mesh] as usize;
+            let verts = &m.mesh_vert()[first..first + SKIN_VERTICES];
             Ok(PadHandle {
                 geom: object_id(m, MjtObjBase::mjOBJ_GEOM, &format!("right_{link}"))?,
-                skin: object_id(m, MjtObjBase::mjOBJ_GEOM, &format!("right_{link}_skin"))?,
+                skin,
                 adr: m.sensor_adr()[sensor] as usize,
+                taxels: std::array::from_fn(|v| verts[v].map(|c| c as f64)),
             })
         };
         let pads = [pad(PAD_LINKS[0])?, pad(PAD_LINKS[1])?];
@@ -546,6 +651,7 @@ impl TactileArray {
             clock: SampleClock::new(cfg.rate_hz, twin.time()),
             cfg,
             kernel,
+            native_reads: 0,
         })
     }
 
@@ -558,12 +664,11 @@ impl TactileArray {
     /// period, all holding the same state). MuJoCo evaluates the skins only on the
     /// steps that sample them.
     pub fn step(&mut self, twin: &mut Twin) -> Vec<TactileFrame> {
-        if self.clock.is_due(twin.time() + twin.timestep()) {
-            twin.step_sensing();
-        } else {
-            twin.step();
-        }
+        twin.step();
         let due = self.clock.due(twin.time());
+        if !due.is_empty() && self.needs_native(twin) {
+            twin.forward_sensing();
+        }
         match due.len() {
             0 => vec![],
             _ => {
@@ -577,6 +682,50 @@ impl TactileArray {
                     .collect()
             }
         }
+    }
+
+    /// Taxel depths (m) of pad `pad` against every geom touching it, from our own
+    /// distance queries and from MuJoCo's native sensor (evaluated here), for
+    /// checking one against the other. `None` if a non-primitive touches the pad.
+    pub fn compare_depths(&self, twin: &mut Twin, pad: usize) -> Option<(DepthMap, DepthMap)> {
+        twin.forward_sensing();
+        let p = &self.pads[pad];
+        let mut others = vec![];
+        for c in twin.data().contact() {
+            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
+            if g1 == p.geom && !others.contains(&g2) {
+                others.push(g2);
+            } else if g2 == p.geom && !others.contains(&g1) {
+                others.push(g1);
+            }
+        }
+        let ours = primitive_depths(twin, p, &others)?;
+        let sd = twin.data().sensordata();
+        let native =
+            std::array::from_fn(|i| std::array::from_fn(|j| sd[p.adr + i * COLS + j].max(0.0)));
+        Some((ours, native))
+    }
+
+    /// How many frames so far took their depths from MuJoCo's native sensor.
+    pub fn native_reads(&self) -> u64 {
+        self.native_reads
+    }
+
+    /// Whether a pad touches a body our own distance queries do not cover (a mesh).
+    fn needs_native(&self, twin: &Twin) -> bool {
+        twin.data().contact().iter().any(|c| {
+            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
+            self.pads.iter().any(|p| {
+                let other = if g1 == p.geom {
+                    g2
+                } else if g2 == p.geom {
+                    g1
+                } else {
+                    return false;
+                };
+                primitive_sdf(twin, other, [0.0; 3]).is_none()
+            })
+        })
     }
 
     /// A frame of the current state, stamped with the current time (recomputes the
@@ -595,11 +744,12 @@ impl TactileArray {
             normal_force: [0.0; 2],
         };
         let data = twin.data();
-        let sd = data.sensordata();
+        let native = data.sensordata();
         for (p, pad) in self.pads.iter().enumerate() {
             // solved normal force on the pad geom, and its contact points
             let mut force = 0.0;
             let mut points = vec![];
+            let mut others: Vec<usize> = vec![];
             // the body pressing hardest on the pad
             let mut strongest: Option<(usize, f64)> = None;
             for (k, c) in data.contact().iter().enumerate() {
@@ -610,6 +760,9 @@ impl TactileArray {
                         force += f;
                         points.push((c.pos, f));
                         let other = if g1 == pad.geom { g2 } else { g1 };
+                        if !others.contains(&other) {
+                            others.push(other);
+                        }
                         if strongest.is_none_or(|(_, s)| f > s) {
                             strongest = Some((other, f));
                         }
@@ -617,11 +770,17 @@ impl TactileArray {
                 }
             }
             frame.normal_force[p] = force;
-            // depth at each taxel
+            // depth at each taxel: our signed-distance queries for primitive
+            // counterparts, MuJoCo's native sensor for anything else
             let mut depth = [[0.0f64; COLS]; ROWS];
-            for (i, row) in depth.iter_mut().enumerate() {
-                for (j, d) in row.iter_mut().enumerate() {
-                    *d = sd[pad.adr + i * COLS + j].max(0.0);
+            if let Some(d) = primitive_depths(twin, pad, &others) {
+                depth = d;
+            } else {
+                self.native_reads += 1;
+                for (i, row) in depth.iter_mut().enumerate() {
+                    for (j, d) in row.iter_mut().enumerate() {
+                        *d = native[pad.adr + i * COLS + j].max(0.0);
+                    }
                 }
             }
             frame.slip[p] = self.slip_map(twin, pad, &depth, strongest);
@@ -634,7 +793,7 @@ impl TactileArray {
             let mut total: f64 = spread.iter().flatten().sum();
             let mut spread = spread;
             if !(total > 0.0) {
-                spread = self.splat(twin, pad.skin, &points);
+                spread = self.splat(twin, pad, &points);
                 total = spread.iter().flatten().sum();
             }
             if total > 0.0 {
@@ -713,13 +872,12 @@ impl TactileArray {
         };
         let (wa, va, pa) = vel(pad_body);
         let (wb, vb, pb) = vel(other_body);
-        let skin_pos = Vector3::from(data.geom_xpos()[pad.skin]);
-        let rot = Matrix3::from_row_slice(&data.geom_xmat()[pad.skin]);
-        let normal = rot.column(2).into_owned();
+        let world = taxels_in_world(twin, pad);
+        let normal = face_normal(&world);
         for (i, row) in depth.iter().enumerate() {
             for (j, d) in row.iter().enumerate() {
                 if *d > 0.0 {
-                    let x = skin_pos + rot * Vector3::from(taxel_position(i, j));
+                    let x = Vector3::from(world[i * COLS + j]);
                     let rel = (vb + wb.cross(&(x - pb))) - (va + wa.cross(&(x - pa)));
                     let tangential = rel - normal * rel.dot(&normal);
                     out[i][j] = tangential.norm() as f32;
@@ -729,27 +887,26 @@ impl TactileArray {
         out
     }
 
-    /// Bilinear splat of contact forces onto the taxel grid (in the skin's frame).
-    fn splat(&self, twin: &Twin, skin: usize, points: &[([f64; 3], f64)]) -> [[f64; COLS]; ROWS] {
-        let data = twin.data();
-        let pos = Vector3::from(data.geom_xpos()[skin]);
-        let rot = Matrix3::from_row_slice(&data.geom_xmat()[skin]);
+    /// Splats contact forces onto the taxels within a pitch of each contact point
+    /// (tent weights), for touches that fall between taxels.
+    fn splat(
+        &self,
+        twin: &Twin,
+        pad: &PadHandle,
+        points: &[([f64; 3], f64)],
+    ) -> [[f64; COLS]; ROWS] {
+        let world = taxels_in_world(twin, pad);
         let mut out = [[0.0; COLS]; ROWS];
         for (p, f) in points {
-            let local = rot.transpose() * (Vector3::from(*p) - pos);
-            // continuous taxel coordinates
-            let cj = local.x / PITCH + (COLS as f64 - 1.0) / 2.0;
-            let ci = (ROWS as f64 - 1.0) / 2.0 - local.y / PITCH;
-            let (j0, i0) = (cj.floor(), ci.floor());
-            let (fj, fi) = (cj - j0, ci - i0);
-            for (di, wi) in [(0, 1.0 - fi), (1, fi)] {
-                for (dj, wj) in [(0, 1.0 - fj), (1, fj)] {
-                    let (i, j) = (i0 as isize + di, j0 as isize + dj);
-                    let (i, j) = (
-                        i.clamp(0, ROWS as isize - 1) as usize,
-                        j.clamp(0, COLS as isize - 1) as usize,
-                    );
-                    out[i][j] += f * wi * wj;
+            let p = Vector3::from(*p);
+            let w: Vec<f64> = world
+                .iter()
+                .map(|x| (1.0 - (Vector3::from(*x) - p).norm() / PITCH).max(0.0))
+                .collect();
+            let total: f64 = w.iter().sum();
+            if total > 0.0 {
+                for (v, wv) in w.iter().enumerate() {
+                    out[v / COLS][v % COLS] += f * wv / total;
                 }
             }
         }

@@ -314,3 +314,54 @@ fn a_held_50_g_box_loads_both_pads_alike() {
         );
     }
 }
+
+#[test]
+fn our_depth_maps_agree_with_mujocos_native_sensor() {
+    // Both take minus the signed distance of each taxel to the body, but MuJoCo's box
+    // distance inside the box differs from the exact one near its faces, so compare
+    // what the force model uses: the normalised shape, the CoP and the loaded taxels.
+    let norm = |m: &[[f64; COLS]; ROWS]| -> PadMap {
+        let s: f64 = m.iter().flatten().sum();
+        m.map(|r| r.map(|v| (v / s) as f32))
+    };
+    for (shape, force) in [
+        (ProbeShape::Sphere, 8.0),
+        (ProbeShape::Box, 8.0),
+        (ProbeShape::Cylinder, 8.0),
+        (ProbeShape::Edge, 40.0),
+    ] {
+        let mut p = Probe::new(shape, quiet()).unwrap();
+        p.place([0.0013, -0.0021]);
+        p.set(force, [0.0013, -0.0021]).unwrap();
+        p.run(0.5);
+        let (ours, native) = p.tactile.compare_depths(&mut p.twin, 0).unwrap();
+        let (a, b) = (norm(&ours), norm(&native));
+        let l1: f64 = a
+            .iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .map(|(x, y)| (x - y).abs() as f64)
+            .sum();
+        assert!(
+            l1 < 0.25,
+            "{shape:?}: maps differ by {l1:.3} (L1 of the normalised maps)"
+        );
+        let (ca, cb) = (
+            TactileFrame::cop(&a).unwrap(),
+            TactileFrame::cop(&b).unwrap(),
+        );
+        let d = ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2)).sqrt();
+        assert!(d < 0.02, "{shape:?}: CoP {ca:?} vs native {cb:?}");
+        let on = |m: &[[f64; COLS]; ROWS]| m.iter().flatten().filter(|v| **v > 0.0).count();
+        let (na, nb) = (on(&ours), on(&native));
+        assert!(
+            na.abs_diff(nb) <= nb / 5 + 2,
+            "{shape:?}: {na} taxels loaded vs native {nb}"
+        );
+        assert_eq!(
+            p.tactile.native_reads(),
+            0,
+            "primitives never need the native path"
+        );
+    }
+}
