@@ -108,11 +108,6 @@ impl SampleClock {
         }
     }
 
-    /// Whether a sample falls due by `now`.
-    pub fn is_due(&self, now: f64) -> bool {
-        self.next as f64 / self.rate_hz <= now + 1e-9
-    }
-
     /// The sample times reached by `now` (several when a step spans more than one
     /// sample period: the same state is then held for each).
     pub fn due(&mut self, now: f64) -> Vec<f64> {

@@ -127,7 +127,7 @@ impl Twin {
     pub fn from_mjcf(mjcf: &str) -> Result<Self> {
         let mut model =
             MjModel::from_xml_string(mjcf).map_err(|e| SimError::Compile(e.to_string()))?;
-        // sensors are evaluated only on the steps that sample them (`step_sensing`)
+        // sensors are evaluated only when a sampler asks (`forward_sensing`)
         model.opt_mut().disableflags |= MjtDisableBit::mjDSBL_SENSOR as i32;
         let model = Box::new(model);
         let mut arms = vec![];
@@ -226,21 +226,10 @@ impl Twin {
         Ok(())
     }
 
-    /// Advances the physics by one timestep. Sensors (the tactile skins) are not
-    /// evaluated: see [`Twin::step_sensing`].
+    /// Advances the physics by one timestep. MuJoCo's sensors (the tactile skins) are
+    /// not evaluated: see [`Twin::forward_sensing`].
     pub fn step(&mut self) {
         self.data.step();
-    }
-
-    /// Advances one timestep with MuJoCo's sensors evaluated during it (their
-    /// `sensordata` then describes the state the step started from, like the
-    /// contacts). Sensors are off on other steps: they cost time and only the
-    /// samplers read them.
-    pub fn step_sensing(&mut self) {
-        let flags = &mut self.data.model_opt_mut().disableflags;
-        *flags &= !(MjtDisableBit::mjDSBL_SENSOR as i32);
-        self.data.step();
-        self.data.model_opt_mut().disableflags |= MjtDisableBit::mjDSBL_SENSOR as i32;
     }
 
     /// Advances the physics by `n` timesteps.
