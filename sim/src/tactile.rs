@@ -344,10 +344,7 @@ impl TactileFrame {
 /// own signed-distance queries (as the native sensor: minus the signed distance of
 /// the taxel to the body). `None` when one of them is not a primitive.
 fn primitive_depths(twin: &Twin, pad: &PadHandle, others: &[usize]) -> Option<[[f64; COLS]; ROWS]> {
-    if !others
-        .iter()
-        .all(|g| primitive_sdf(twin, *g, [0.0; 3]).is_some())
-    {
+    if !others.iter().all(|g| is_primitive(twin, *g)) {
         return None;
     }
     let world = taxels_in_world(twin, pad);
@@ -382,6 +379,30 @@ fn taxels_in_world(twin: &Twin, pad: &PadHandle) -> [[f64; 3]; ROWS * COLS] {
     let pos = Vector3::from(d.geom_xpos()[pad.skin]);
     let rot = Matrix3::from_row_slice(&d.geom_xmat()[pad.skin]);
     std::array::from_fn(|v| (pos + rot * Vector3::from(pad.taxels[v])).into())
+}
+
+/// The geoms touching pad geom `pad` (each once, in contact order).
+fn counterparts(twin: &Twin, pad: usize) -> Vec<usize> {
+    let mut out = vec![];
+    for c in twin.data().contact() {
+        let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
+        let other = if g1 == pad {
+            g2
+        } else if g2 == pad {
+            g1
+        } else {
+            continue;
+        };
+        if !out.contains(&other) {
+            out.push(other);
+        }
+    }
+    out
+}
+
+/// Whether our own distance queries cover geom `g` (see [`primitive_sdf`]).
+fn is_primitive(twin: &Twin, g: usize) -> bool {
+    primitive_sdf(twin, g, [0.0; 3]).is_some()
 }
 
 /// Signed distance (m, negative inside) from world point `x` to geom `g`, for the
@@ -685,16 +706,7 @@ impl TactileArray {
     pub fn compare_depths(&self, twin: &mut Twin, pad: usize) -> Option<(DepthMap, DepthMap)> {
         twin.forward_sensing();
         let p = &self.pads[pad];
-        let mut others = vec![];
-        for c in twin.data().contact() {
-            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
-            if g1 == p.geom && !others.contains(&g2) {
-                others.push(g2);
-            } else if g2 == p.geom && !others.contains(&g1) {
-                others.push(g1);
-            }
-        }
-        let ours = primitive_depths(twin, p, &others)?;
+        let ours = primitive_depths(twin, p, &counterparts(twin, p.geom))?;
         let sd = twin.data().sensordata();
         let native =
             std::array::from_fn(|i| std::array::from_fn(|j| sd[p.adr + i * COLS + j].max(0.0)));
@@ -708,18 +720,10 @@ impl TactileArray {
 
     /// Whether a pad touches a body our own distance queries do not cover (a mesh).
     fn needs_native(&self, twin: &Twin) -> bool {
-        twin.data().contact().iter().any(|c| {
-            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
-            self.pads.iter().any(|p| {
-                let other = if g1 == p.geom {
-                    g2
-                } else if g2 == p.geom {
-                    g1
-                } else {
-                    return false;
-                };
-                primitive_sdf(twin, other, [0.0; 3]).is_none()
-            })
+        self.pads.iter().any(|p| {
+            counterparts(twin, p.geom)
+                .iter()
+                .any(|g| !is_primitive(twin, *g))
         })
     }
 
