@@ -16,6 +16,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod cmd_dataset;
 mod scenario_arg;
 
 #[derive(Parser)]
@@ -72,6 +73,16 @@ enum Command {
         #[command(subcommand)]
         action: TactileAction,
     },
+    /// Generate expert success and faulty episodes as a LeRobot v3 dataset.
+    Generate(cmd_dataset::GenerateArgs),
+    /// Dataset tools.
+    Dataset {
+        #[command(subcommand)]
+        action: DatasetAction,
+    },
+    /// Compute the paper's offline tactile safety reward (§III-A) for a dataset and
+    /// write meta/rewards/.
+    Reward(cmd_dataset::RewardArgs),
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
@@ -101,6 +112,18 @@ enum TactileAction {
         seed: u64,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum DatasetAction {
+    /// Merge the shards of `generate --shard I/N` runs into one dataset.
+    Merge {
+        /// Shard datasets, in any order.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -206,6 +229,11 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Bench { json, seconds } => bench::run(json, seconds)?,
+        Command::Generate(a) => cmd_dataset::run_generate(&a)?,
+        Command::Dataset {
+            action: DatasetAction::Merge { shards, out },
+        } => cmd_dataset::run_merge(&shards, &out)?,
+        Command::Reward(a) => cmd_dataset::run_reward(&a)?,
     }
     Ok(())
 }

@@ -5,14 +5,130 @@
 //! (20 steps at 600 Hz) while the tactile pads sample at 120 Hz and every object's
 //! damage is updated at every step. An episode ends with an [`Outcome`].
 
+use haptic_policy::observation::{BIMANUAL_DOF, CameraFrame, InputSpec, Observation, TactileMaps};
+use haptic_sim::camera::{CameraRig, Image};
 use haptic_sim::damage::{DamageTracker, Integrity};
 use haptic_sim::mujoco_rs::prelude::MjtObjBase;
-use haptic_sim::tactile::{Rng, TactileArray, TactileConfig, TactileFrame};
+use haptic_sim::tactile::{PadMap, Rng, TactileArray, TactileConfig, TactileFrame};
 use haptic_sim::{ObjectSpec, Side, Twin};
 use serde::Serialize;
 
 use crate::error::Result;
 use crate::scenario::Scenario;
+use crate::units::{ArmRanges, arm_ranges, to_lerobot};
+
+/// Tactile samples (120 Hz) per control tick (30 Hz).
+pub const TACTILE_PER_TICK: usize = 4;
+/// Camera names, in the order datasets and policies list them.
+pub const CAMERAS: [&str; 3] = ["top", "wrist_left", "wrist_right"];
+
+/// What an episode records at each control tick (see [`Episode::record`]).
+#[derive(Debug, Clone, Default)]
+pub struct RecordOptions {
+    /// Cameras to render at each tick (names from [`CAMERAS`]); empty for none.
+    pub cameras: Vec<String>,
+    /// Camera frame size (px).
+    pub width: u32,
+    pub height: u32,
+    /// Also keep every body's world pose at each tick (for 3D replays).
+    pub body_poses: bool,
+}
+
+/// One control tick as a dataset frame: the observation at the tick's start and the
+/// action applied for it, in LeRobot units (degrees, gripper 0..100, newtons).
+#[derive(Debug, Clone)]
+pub struct FrameRecord {
+    /// Simulation time of the observation (s).
+    pub timestamp: f64,
+    /// Joint state, left 6 then right 6.
+    pub state: [f32; BIMANUAL_DOF],
+    /// Servo targets applied for this tick, same layout.
+    pub action: [f32; BIMANUAL_DOF],
+    /// Latest 120 Hz tactile readings (N per taxel; 1 N floor, 9 N saturation).
+    pub tactile: TactileMaps,
+    /// The same sample's raw taxel loads (N per taxel; they sum to the solver force).
+    pub tactile_load: TactileMaps,
+    /// The 120 Hz readings sampled during the previous tick, oldest first (zeros
+    /// before the first sample).
+    pub tactile_120hz: [TactileMaps; TACTILE_PER_TICK],
+    /// Solver normal force per pad (N).
+    pub pad_force: [f32; 2],
+    /// Largest slip speed per pad (m/s).
+    pub slip_speed: [f32; 2],
+    /// Task object pose: position (m), quaternion `w, x, y, z`.
+    pub object_pose: [f32; 7],
+    /// Task object's damage value (0..1).
+    pub damage: f32,
+    /// Camera frames, in [`RecordOptions::cameras`] order.
+    pub images: Vec<Image>,
+    /// Every body's world pose (position, quaternion `w, x, y, z`), by body id, when
+    /// [`RecordOptions::body_poses`] is set.
+    pub body_poses: Vec<[f32; 7]>,
+}
+
+/// Something that happened in an episode, at a control tick.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeEvent {
+    /// Index of the frame it happened in.
+    pub frame: usize,
+    /// `slip`, `drop`, `damaged`, `broken` or `deformed`.
+    pub kind: String,
+    pub detail: String,
+}
+
+/// Everything an episode recorded: one [`FrameRecord`] per control tick.
+#[derive(Debug, Clone, Default)]
+pub struct EpisodeRecord {
+    pub fps: f64,
+    pub cameras: Vec<String>,
+    pub frames: Vec<FrameRecord>,
+    pub events: Vec<EpisodeEvent>,
+}
+
+impl EpisodeRecord {
+    /// The reward stage's input for this recording: the 30 Hz tactile readings and
+    /// the right gripper's closing state per frame (see
+    /// [`crate::reward::gripper_closing`]), with the outcome's flags.
+    pub fn reward_input(
+        &self,
+        episode_index: i64,
+        task_index: i64,
+        outcome: &Outcome,
+    ) -> crate::reward::EpisodeInput {
+        let g = BIMANUAL_DOF - 1;
+        crate::reward::EpisodeInput {
+            episode_index,
+            task_index,
+            tactile: self.frames.iter().map(|f| f.tactile).collect(),
+            gripper_closed: self
+                .frames
+                .iter()
+                .map(|f| {
+                    crate::reward::gripper_closing(
+                        f.state[g],
+                        f.action[g],
+                        crate::reward::GRIPPER_LEAD,
+                    )
+                })
+                .collect(),
+            success: outcome.success,
+            drop: outcome.drop,
+            damage: outcome.damage,
+        }
+    }
+}
+
+struct Recorder {
+    opts: RecordOptions,
+    rig: Option<CameraRig>,
+    record: EpisodeRecord,
+    /// 120 Hz readings since the last tick.
+    pending: Vec<TactileMaps>,
+}
+
+fn maps_f32(m: &[PadMap; 2]) -> TactileMaps {
+    *m
+}
 
 /// A carton counts as open past this lid angle (rad, 60°).
 pub const LID_OPEN: f64 = std::f64::consts::FRAC_PI_3;
@@ -59,9 +175,14 @@ pub struct Episode {
     /// Latest tactile frame.
     pub last_frame: Option<TactileFrame>,
     pub peak_force_n: f64,
+    /// Servo ranges of both arms, for LeRobot units.
+    pub ranges: ArmRanges,
     hash: u64,
     ticks: usize,
     trace: DamageTrace,
+    recorder: Option<Recorder>,
+    /// Integrity of the task object at the last tick (to log changes as events).
+    last_integrity: Integrity,
 }
 
 /// Draws a uniform number in `[lo, hi]`.
@@ -107,6 +228,7 @@ impl Episode {
         let substeps = (1.0 / (scenario.control_hz * twin.timestep()))
             .round()
             .max(1.0) as usize;
+        let ranges = arm_ranges(&twin)?;
         Ok(Episode {
             scenario: scenario.clone(),
             seed,
@@ -117,10 +239,181 @@ impl Episode {
             substeps,
             last_frame: None,
             peak_force_n: 0.0,
+            ranges,
             hash: 0xcbf2_9ce4_8422_2325,
             ticks: 0,
             trace: vec![],
+            recorder: None,
+            last_integrity: Integrity::Intact,
         })
+    }
+
+    /// Starts recording a [`FrameRecord`] at every control tick (call before the
+    /// first tick). Camera names are checked here.
+    pub fn record(&mut self, opts: RecordOptions) -> Result<()> {
+        let rig = if opts.cameras.is_empty() {
+            None
+        } else {
+            for c in &opts.cameras {
+                if !CAMERAS.contains(&c.as_str()) {
+                    return Err(crate::EvalError::Invalid(format!(
+                        "unknown camera `{c}` (allowed: {})",
+                        CAMERAS.join(", ")
+                    )));
+                }
+            }
+            Some(CameraRig::new(&self.twin, opts.width, opts.height)?)
+        };
+        self.recorder = Some(Recorder {
+            rig,
+            record: EpisodeRecord {
+                fps: self.scenario.control_hz,
+                cameras: opts.cameras.clone(),
+                ..EpisodeRecord::default()
+            },
+            opts,
+            pending: vec![],
+        });
+        Ok(())
+    }
+
+    /// The recording so far (empty when [`Episode::record`] was not called).
+    pub fn take_record(&mut self) -> EpisodeRecord {
+        self.recorder.take().map(|r| r.record).unwrap_or_default()
+    }
+
+    /// Notes an event at the current tick in the recording (no-op when not recording).
+    pub fn note_event(&mut self, kind: &str, detail: impl Into<String>) {
+        let frame = self.ticks.saturating_sub(1);
+        if let Some(r) = &mut self.recorder {
+            r.record.events.push(EpisodeEvent {
+                frame,
+                kind: kind.into(),
+                detail: detail.into(),
+            });
+        }
+    }
+
+    /// Both arms' joint state in LeRobot units (left 6, right 6).
+    pub fn joint_state(&self) -> Result<[f32; BIMANUAL_DOF]> {
+        Ok(to_lerobot(
+            &self.ranges,
+            self.twin.servo_positions(Side::Left)?,
+            self.twin.servo_positions(Side::Right)?,
+        ))
+    }
+
+    /// Task object pose: position (m) and quaternion `w, x, y, z`.
+    pub fn object_pose(&self) -> Result<[f32; 7]> {
+        let id = self
+            .twin
+            .id(MjtObjBase::mjOBJ_BODY, &self.scenario.task.object)?;
+        let p = self.twin.data().xpos()[id];
+        let q = self.twin.data().xquat()[id];
+        Ok([p[0], p[1], p[2], q[0], q[1], q[2], q[3]].map(|v| v as f32))
+    }
+
+    /// Latest tactile readings and raw loads (zeros before the first sample).
+    pub fn tactile_maps(&self) -> (TactileMaps, TactileMaps) {
+        match &self.last_frame {
+            Some(f) => (maps_f32(&f.pads), maps_f32(&f.load)),
+            None => Default::default(),
+        }
+    }
+
+    /// What a policy that reads `inputs` may see now: joint state, task, and only
+    /// the optional inputs it declares (a policy without tactile input never gets
+    /// tactile maps). Camera frames come from `rig` when the policy reads images.
+    pub fn observation(
+        &mut self,
+        inputs: InputSpec,
+        task_index: usize,
+        rig: Option<&mut CameraRig>,
+    ) -> Result<Observation> {
+        let images = match (inputs.images, rig) {
+            (true, Some(rig)) => {
+                let mut v = vec![];
+                for c in CAMERAS {
+                    let img = rig.render(&mut self.twin, c)?;
+                    v.push(CameraFrame {
+                        camera: c.into(),
+                        width: img.width as usize,
+                        height: img.height as usize,
+                        rgb: img.rgb,
+                    });
+                }
+                Some(v)
+            }
+            (true, None) => {
+                return Err(crate::EvalError::Invalid(
+                    "the policy reads camera frames but no camera rig was given".into(),
+                ));
+            }
+            _ => None,
+        };
+        Ok(Observation {
+            joint_state: self.joint_state()?.to_vec(),
+            object_pose: inputs
+                .object_pose
+                .then(|| self.object_pose().map(|p| p.to_vec()))
+                .transpose()?,
+            images,
+            tactile: inputs.tactile.then(|| self.tactile_maps().0),
+            task_index,
+            instruction: self.scenario.instruction.clone(),
+        })
+    }
+
+    /// The observation half of a frame record, before the tick's targets are set.
+    fn capture(&mut self) -> Result<()> {
+        let Some(mut rec) = self.recorder.take() else {
+            return Ok(());
+        };
+        let result = self.capture_into(&mut rec);
+        self.recorder = Some(rec);
+        result
+    }
+
+    fn capture_into(&mut self, rec: &mut Recorder) -> Result<()> {
+        let (tactile, tactile_load) = self.tactile_maps();
+        let mut t120: [TactileMaps; TACTILE_PER_TICK] = Default::default();
+        let n = rec.pending.len().min(TACTILE_PER_TICK);
+        for k in 0..n {
+            t120[TACTILE_PER_TICK - n + k] = rec.pending[rec.pending.len() - n + k];
+        }
+        rec.pending.clear();
+        let mut images = vec![];
+        if let Some(rig) = &mut rec.rig {
+            for c in &rec.opts.cameras {
+                images.push(rig.render(&mut self.twin, c)?);
+            }
+        }
+        let body_poses = if rec.opts.body_poses {
+            let d = self.twin.data();
+            d.xpos()
+                .iter()
+                .zip(d.xquat())
+                .map(|(p, q)| [p[0], p[1], p[2], q[0], q[1], q[2], q[3]].map(|v| v as f32))
+                .collect()
+        } else {
+            vec![]
+        };
+        let f = self.last_frame.as_ref();
+        rec.record.frames.push(FrameRecord {
+            timestamp: self.twin.time(),
+            state: self.joint_state()?,
+            action: [0.0; BIMANUAL_DOF],
+            tactile,
+            tactile_load,
+            tactile_120hz: t120,
+            pad_force: f.map_or([0.0; 2], |f| f.normal_force.map(|v| v as f32)),
+            slip_speed: f.map_or([0.0; 2], |f| [f.max_slip(0) as f32, f.max_slip(1) as f32]),
+            object_pose: self.object_pose()?,
+            damage: self.trace.last().copied().unwrap_or(0.0),
+            images,
+            body_poses,
+        });
+        Ok(())
     }
 
     /// The task object as placed.
@@ -177,15 +470,33 @@ impl Episode {
 
     /// One control tick: apply targets (servo radians) and advance the physics.
     pub fn tick(&mut self, left: Option<[f64; 6]>, right: [f64; 6]) -> Result<()> {
+        self.capture()?;
         if let Some(l) = left {
             self.twin.set_targets(Side::Left, l)?;
         }
         self.twin.set_targets(Side::Right, right)?;
+        if self.recorder.is_some() {
+            let action = to_lerobot(
+                &self.ranges,
+                self.twin.targets(Side::Left)?,
+                self.twin.targets(Side::Right)?,
+            );
+            if let Some(fr) = self
+                .recorder
+                .as_mut()
+                .and_then(|r| r.record.frames.last_mut())
+            {
+                fr.action = action;
+            }
+        }
         for _ in 0..self.substeps {
             for f in self.tactile.step(&mut self.twin) {
                 self.peak_force_n = self
                     .peak_force_n
                     .max(f.normal_force[0].max(f.normal_force[1]));
+                if let Some(r) = &mut self.recorder {
+                    r.pending.push(maps_f32(&f.pads));
+                }
                 self.last_frame = Some(f);
             }
             for (_, d) in &mut self.damage {
@@ -199,13 +510,21 @@ impl Episode {
             }
         }
         let name = self.scenario.task.object.clone();
-        let dmg = self
+        let state = self
             .damage
             .iter()
             .find(|(n, _)| *n == name)
-            .map_or(0.0, |(_, d)| d.state().damage);
-        self.trace.push(dmg as f32);
+            .map(|(_, d)| d.state().clone());
+        self.trace
+            .push(state.as_ref().map_or(0.0, |s| s.damage) as f32);
         self.ticks += 1;
+        if let Some(s) = state
+            && s.integrity != self.last_integrity
+        {
+            self.last_integrity = s.integrity;
+            let kind = format!("{:?}", s.integrity).to_lowercase();
+            self.note_event(&kind, s.reason.unwrap_or_default());
+        }
         Ok(())
     }
 

@@ -12,7 +12,7 @@ use haptic_sim::kinematics::ToolTarget;
 use haptic_sim::{Shape, Side};
 use serde::Serialize;
 
-use crate::episode::{Episode, Outcome};
+use crate::episode::{Episode, EpisodeRecord, Outcome, RecordOptions};
 use crate::error::{EvalError, Result};
 use crate::scenario::{Approach, Scenario};
 
@@ -120,11 +120,17 @@ impl Run {
             + (obj[1] - tool[1] - off[1]).powi(2)
             + (obj[2] - tool[2] - off[2]).powi(2))
         .sqrt();
-        if d > 0.01 {
+        if d > 0.01 && !self.slip {
             self.slip = true;
+            self.ep.note_event(
+                "slip",
+                format!("object moved {:.1} mm in the grasp", d * 1e3),
+            );
         }
-        if d > 0.04 {
+        if d > 0.04 && !self.drop {
             self.drop = true;
+            self.ep
+                .note_event("drop", format!("object {:.1} mm from the grasp", d * 1e3));
         }
         Ok(())
     }
@@ -379,8 +385,22 @@ fn open_lid(run: &mut Run, scenario: &Scenario, carton: &str) -> Result<()> {
 
 /// Runs the scripted expert on `scenario` for `seed`, with an optional fault.
 pub fn run_expert(scenario: &Scenario, seed: u64, fault: Fault) -> Result<Outcome> {
+    Ok(run_expert_recorded(scenario, seed, fault, None)?.0)
+}
+
+/// [`run_expert`], recording every control tick when `record` is given (the record
+/// is empty otherwise).
+pub fn run_expert_recorded(
+    scenario: &Scenario,
+    seed: u64,
+    fault: Fault,
+    record: Option<RecordOptions>,
+) -> Result<(Outcome, EpisodeRecord)> {
     let fault = fault.for_seed(seed);
-    let ep = Episode::new(scenario, seed)?;
+    let mut ep = Episode::new(scenario, seed)?;
+    if let Some(opts) = record {
+        ep.record(opts)?;
+    }
     let obj = ep.task_object().clone();
     let exp = scenario.expert.clone();
     let (base, _) = ep.twin.base_pose(Side::Right)?;
@@ -486,5 +506,6 @@ pub fn run_expert(scenario: &Scenario, seed: u64, fault: Fault) -> Result<Outcom
     for _ in 0..15 {
         run.tick()?;
     }
-    run.ep.judge(run.drop, run.slip)
+    let outcome = run.ep.judge(run.drop, run.slip)?;
+    Ok((outcome, run.ep.take_record()))
 }

@@ -3,10 +3,12 @@
 //! Pipeline stages: **scenario** → twin → **episode → dataset → reward** → training →
 //! **evaluation**. This crate joins `haptic-sim` (the twin) and `haptic-policy`.
 
+pub mod dataset;
 pub mod episode;
 pub mod error;
 pub mod expert;
 pub mod reward;
 pub mod scenario;
+pub mod units;
 
 pub use error::{EvalError, Result};

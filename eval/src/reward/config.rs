@@ -27,6 +27,10 @@ clip_to_unit = false
 active_threshold = 0.05
 # Holding: the gripper is closed and at least this many sides (1 or 2) are active.
 holding_min_sides = 1
+# The gripper counts as closed when its command (LeRobot 0..100) is tighter than its
+# measured position by more than this: a held object always stops the fingers short of
+# the command.
+gripper_lead = 1.0
 # The paper's epsilon in c = p / (HW f + eps) and in the CoP denominators.
 eps = 1e-6
 
@@ -100,6 +104,8 @@ pub struct RewardConfig {
     pub active_threshold: f64,
     /// Holding needs the gripper closed and at least this many active sides (1 or 2).
     pub holding_min_sides: u8,
+    /// Gripper closed: command below the measured position by more than this (0..100).
+    pub gripper_lead: f64,
     /// The paper's ε in the concentration and CoP denominators (normalised units).
     pub eps: f64,
     /// Quantile level of holding `f` giving `f_min`.
@@ -170,6 +176,7 @@ impl Default for RewardConfig {
             clip_to_unit: false,
             active_threshold: 0.05,
             holding_min_sides: 1,
+            gripper_lead: 1.0,
             eps: 1e-6,
             q_f_min: 0.05,
             q_f_max: 0.95,
@@ -297,6 +304,12 @@ impl RewardConfig {
             self.w_max,
             self.w_max >= self.w_min && self.w_max.is_finite(),
             format!("w_min (= {}) <= w_max < inf", self.w_min),
+        )?;
+        check(
+            "gripper_lead",
+            self.gripper_lead,
+            self.gripper_lead >= 0.0 && self.gripper_lead.is_finite(),
+            "0 <= gripper_lead < inf".to_string(),
         )?;
         if !(1..=2).contains(&self.holding_min_sides) {
             return Err(out_of_range(

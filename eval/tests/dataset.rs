@@ -1,0 +1,304 @@
+//! LeRobot v3 datasets from the expert: written, read back, resumed, sharded and
+//! merged, byte for byte; and the tactile reward on them.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use haptic_eval::dataset::generate::{GenerateSpec, ScenarioCounts};
+use haptic_eval::dataset::{Dataset, generate, merge, rewards};
+use haptic_eval::reward::RewardConfig;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("haptic-dataset-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn spec(scenario: &str, success: usize, faulty: usize, seed: u64) -> GenerateSpec {
+    GenerateSpec {
+        scenarios: vec![ScenarioCounts {
+            scenario: scenario.into(),
+            success,
+            faulty,
+        }],
+        seed,
+        cameras: vec![],
+        width: 64,
+        height: 64,
+        shard: None,
+    }
+}
+
+fn run(spec: &GenerateSpec, out: &Path, jobs: usize) {
+    let stop = AtomicBool::new(false);
+    generate::generate(spec, out, jobs, &stop, &mut |_, _| {}).unwrap();
+}
+
+/// Every data file of a dataset, by relative path, with its bytes.
+fn data_files(root: &Path) -> Vec<(String, Vec<u8>)> {
+    let ds = Dataset::open(root).unwrap();
+    ds.episodes()
+        .iter()
+        .map(|m| {
+            let p = ds.data_path(m);
+            (
+                p.strip_prefix(root).unwrap().display().to_string(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn written_dataset_reads_back_with_declared_features_and_totals() {
+    let out = tmp("readback");
+    let mut s = spec("jar", 2, 1, 3);
+    s.cameras = vec!["top".into(), "wrist_right".into()];
+    run(&s, &out, 2);
+    let ds = Dataset::open(&out).unwrap();
+    let info = ds.info();
+    assert_eq!(info.codebase_version, "v3.0");
+    assert_eq!(info.total_episodes, 3);
+    assert_eq!(info.total_tasks, 1);
+    assert_eq!(info.features["observation.tactile"].shape, vec![2, 10, 10]);
+    assert_eq!(info.features["observation.images.top"].dtype, "image");
+    let mut frames = 0;
+    for (i, m) in ds.episodes().iter().enumerate() {
+        let ep = ds.episode(i, None).unwrap();
+        assert_eq!(ep.len(), m.length);
+        assert!(m.length > 100, "an expert episode lasts seconds at 30 Hz");
+        assert_eq!(m.dataset_from_index, frames as i64);
+        frames += m.length;
+        let t = ep.numbers("observation.tactile").unwrap();
+        assert_eq!(t.len(), m.length * 200);
+        assert!(
+            t.iter().all(|v| (0.0..=9.0).contains(v)),
+            "readings stay in 0..9 N"
+        );
+        // the grasp loads the pads: some frame reads several newtons
+        assert!(t.iter().cloned().fold(0.0, f64::max) > 1.0);
+        let idx = ep.numbers("index").unwrap();
+        assert_eq!(idx[0] as i64, m.dataset_from_index);
+        let state = ep.rows_f32("observation.state", 12).unwrap();
+        assert!(
+            state.iter().all(|r| (0.0..=100.5).contains(&r[11])),
+            "gripper in 0..100"
+        );
+        let top = ep.images("observation.images.top").unwrap();
+        assert_eq!(top.len(), m.length);
+        let (w, h, _) = haptic_eval::dataset::encode::decode_png(&top[0]).unwrap();
+        assert_eq!((w, h), (64, 64));
+        let o = m.outcome.as_ref().unwrap();
+        assert_eq!(o.scenario, "jar");
+    }
+    assert_eq!(info.total_frames, frames);
+    assert_eq!(ds.tasks().len(), 1);
+    let faulty: Vec<_> = ds
+        .episodes()
+        .iter()
+        .map(|m| m.outcome.as_ref().unwrap().fault.clone())
+        .collect();
+    assert_eq!(faulty.iter().filter(|f| *f != "none").count(), 1);
+    // stats.json covers every feature, shaped like it
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("meta/stats.json")).unwrap()).unwrap();
+    for (k, f) in &info.features {
+        let st = &stats[k];
+        assert!(st.is_object(), "stats for {k}");
+        assert_eq!(st["count"][0].as_u64().unwrap() as usize, frames, "{k}");
+        if f.shape == [2, 10, 10] {
+            assert_eq!(st["max"].as_array().unwrap().len(), 2);
+            assert_eq!(st["max"][0].as_array().unwrap().len(), 10);
+        }
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn same_seed_same_bytes_any_jobs_and_interrupted_runs_resume() {
+    let s = spec("waffles", 2, 2, 11);
+    let a = tmp("det-a");
+    let b = tmp("det-b");
+    run(&s, &a, 1);
+    // b: stopped after two committed episodes, then resumed on two jobs
+    let stop = AtomicBool::new(false);
+    let mut n = 0;
+    generate::generate(&s, &b, 1, &stop, &mut |_, _| {
+        n += 1;
+        if n == 2 {
+            stop.store(true, Ordering::Relaxed);
+        }
+    })
+    .unwrap();
+    let partial = Dataset::open(&b).unwrap();
+    assert_eq!(
+        partial.episodes().len(),
+        2,
+        "holds exactly the finished episodes"
+    );
+    assert_eq!(partial.info().total_episodes, 2);
+    run(&s, &b, 2);
+    assert_eq!(Dataset::open(&b).unwrap().episodes().len(), 4);
+    assert_eq!(data_files(&a), data_files(&b), "byte-identical data files");
+    assert_eq!(
+        std::fs::read(a.join("meta/stats.json")).unwrap(),
+        std::fs::read(b.join("meta/stats.json")).unwrap()
+    );
+    // a different plan in the same folder is refused, and nothing is lost
+    let e = generate::generate(&spec("waffles", 3, 2, 11), &b, 1, &stop, &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("other arguments"), "{e}");
+    assert_eq!(Dataset::open(&b).unwrap().episodes().len(), 4);
+    std::fs::remove_dir_all(&a).ok();
+    std::fs::remove_dir_all(&b).ok();
+}
+
+#[test]
+fn shards_merge_into_the_unsharded_dataset() {
+    let s = spec("jar", 3, 2, 5);
+    let whole = tmp("whole");
+    run(&s, &whole, 2);
+    let mut parts = vec![];
+    for i in 0..2 {
+        let mut si = s.clone();
+        si.shard = Some((i, 2));
+        let p = tmp(&format!("shard{i}"));
+        run(&si, &p, 1);
+        parts.push(p);
+    }
+    let merged = tmp("merged");
+    // shards in any order
+    let n = merge::merge(&[&parts[1], &parts[0]], &merged).unwrap();
+    assert_eq!(n, 5);
+    assert_eq!(data_files(&whole), data_files(&merged));
+    assert_eq!(
+        std::fs::read(whole.join("meta/info.json")).unwrap(),
+        std::fs::read(merged.join("meta/info.json")).unwrap()
+    );
+    // an incomplete set is refused
+    let e = merge::merge(&[&parts[0]], &tmp("merged2"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("of the plan's"), "{e}");
+    for p in parts.iter().chain([&whole, &merged]) {
+        std::fs::remove_dir_all(p).ok();
+    }
+}
+
+/// Area under the ROC curve of `score` separating positives from negatives.
+fn auroc(pos: &[f64], neg: &[f64]) -> f64 {
+    let mut wins = 0.0;
+    for p in pos {
+        for n in neg {
+            wins += if p > n {
+                1.0
+            } else if p == n {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    wins / (pos.len() * neg.len()) as f64
+}
+
+#[test]
+fn reward_separates_success_from_faulty_episodes_in_each_task() {
+    let out = tmp("reward");
+    let s = GenerateSpec {
+        scenarios: ["jar", "waffles", "egg"]
+            .iter()
+            .map(|t| ScenarioCounts {
+                scenario: t.to_string(),
+                success: 4,
+                faulty: 4,
+            })
+            .collect(),
+        ..spec("jar", 0, 0, 21)
+    };
+    run(&s, &out, 2);
+    let ds = Dataset::open(&out).unwrap();
+    let r = rewards::reward_dataset(&ds, &RewardConfig::default()).unwrap();
+    for task in 0..3 {
+        let rows: Vec<_> = r.episodes.iter().filter(|e| e.task_index == task).collect();
+        let pos: Vec<f64> = rows
+            .iter()
+            .filter(|e| e.success)
+            .map(|e| e.r_episode)
+            .collect();
+        let neg: Vec<f64> = rows
+            .iter()
+            .filter(|e| !e.success)
+            .map(|e| e.r_episode)
+            .collect();
+        assert!(!pos.is_empty() && !neg.is_empty(), "task {task}");
+        let a = auroc(&pos, &neg);
+        assert!(a >= 0.95, "task {task}: AUROC {a}");
+    }
+    // the tables read back with their row counts
+    let t = rewards::read_reward_tables(&ds).unwrap();
+    assert_eq!(t.steps.len(), ds.info().total_frames);
+    assert_eq!(t.episodes.len(), 24);
+    let mean_w: f64 = t.steps.iter().map(|s| s.4).sum::<f64>() / t.steps.len() as f64;
+    assert!(
+        (mean_w - 1.0).abs() < 1e-9,
+        "weights renormalised to mean 1: {mean_w}"
+    );
+    let cal: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("meta/rewards/calibration.json")).unwrap())
+            .unwrap();
+    for k in [
+        "scale",
+        "f_min",
+        "f_max",
+        "p_max",
+        "c_max",
+        "delta",
+        "c_op",
+        "d_f",
+        "lambda_high",
+        "lambda_low",
+        "lambda_peak",
+        "lambda_conc",
+        "lambda_asym",
+        "lambda_slip",
+        "r_step_scale",
+        "r_succ",
+        "r_drop",
+        "r_damage",
+        "r_risk",
+        "gamma",
+        "beta",
+        "c_a",
+        "alpha",
+        "w_min",
+        "w_max",
+    ] {
+        assert!(cal[k].is_number(), "calibration.json lacks {k}");
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_dataset_without_tactile_columns_is_refused_by_name() {
+    use haptic_eval::dataset::DatasetWriter;
+    use haptic_eval::dataset::encode::features;
+    let out = tmp("notactile");
+    let mut f = features(&[], 8, 8);
+    f.remove("observation.tactile");
+    DatasetWriter::create(&out, 30, f).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let e = rewards::reward_dataset(&ds, &RewardConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("observation.tactile") && e.contains("reward"),
+        "{e}"
+    );
+    // a corrupt data file is named
+    std::fs::write(out.join("meta/tasks.parquet"), b"not parquet").unwrap();
+    let e = Dataset::open(&out).unwrap_err().to_string();
+    assert!(e.contains("tasks.parquet"), "{e}");
+    std::fs::remove_dir_all(&out).ok();
+}

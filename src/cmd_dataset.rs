@@ -1,0 +1,326 @@
+//! `generate`, `dataset merge` and `reward`: LeRobot v3 datasets and their rewards.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use haptic_eval::dataset::generate::{GenerateSpec, ScenarioCounts};
+use haptic_eval::dataset::{Dataset, generate, merge, rewards};
+use haptic_eval::reward::{RewardConfig, RewardOutput};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// `haptic-twin generate`.
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// Scenario name (see scenarios/) or path to a scenario TOML.
+    #[arg(long, required_unless_present = "paper", conflicts_with = "paper")]
+    pub scenario: Option<String>,
+    /// Clean expert episodes.
+    #[arg(long, default_value_t = 0)]
+    pub success: usize,
+    /// Faulty episodes (over-squeeze and under-grip, alternating by seed).
+    #[arg(long, default_value_t = 0)]
+    pub faulty: usize,
+    /// The paper's dataset: jar 70 + 20, waffles 70 + 20, egg 100 + 30 (310 episodes).
+    #[arg(long)]
+    pub paper: bool,
+    /// Seed of the first episode (episode k gets seed + k).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created; an interrupted run there is resumed).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Cameras to record: a comma-separated list of top, wrist_left, wrist_right, or none.
+    #[arg(long, default_value = "none")]
+    pub cameras: String,
+    /// Camera frame size, WxH.
+    #[arg(long, default_value = "128x128")]
+    pub size: String,
+    /// Episodes run in parallel (default: the cores available).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Make shard I of N (I from 0); merge shards with `haptic-twin dataset merge`.
+    #[arg(long)]
+    pub shard: Option<String>,
+}
+
+/// `haptic-twin reward`.
+#[derive(Args)]
+pub struct RewardArgs {
+    /// The dataset (LeRobot v3 with `observation.tactile`).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Reward configuration (see `haptic-twin reward --print-config`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Print the default, commented reward.toml and exit.
+    #[arg(long)]
+    pub print_config: bool,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once('x')
+        .with_context(|| format!("--size `{s}`: expected WxH, e.g. 128x128"))?;
+    let (w, h): (u32, u32) = (
+        w.parse().with_context(|| format!("--size `{s}`: width"))?,
+        h.parse().with_context(|| format!("--size `{s}`: height"))?,
+    );
+    if !(8..=2048).contains(&w) || !(8..=2048).contains(&h) {
+        bail!("--size {w}x{h}: each side must be 8..2048 px");
+    }
+    Ok((w, h))
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (i, n) = s
+        .split_once('/')
+        .with_context(|| format!("--shard `{s}`: expected I/N, e.g. 0/4"))?;
+    let (i, n): (usize, usize) = (
+        i.parse().with_context(|| format!("--shard `{s}`: I"))?,
+        n.parse().with_context(|| format!("--shard `{s}`: N"))?,
+    );
+    if n == 0 || i >= n {
+        bail!("--shard {i}/{n}: I must be in 0..N (shards are numbered from 0)");
+    }
+    Ok((i, n))
+}
+
+fn parse_cameras(s: &str) -> Result<Vec<String>> {
+    if s == "none" || s.is_empty() {
+        return Ok(vec![]);
+    }
+    let cams: Vec<String> = s.split(',').map(|c| c.trim().to_string()).collect();
+    for c in &cams {
+        if !haptic_eval::episode::CAMERAS.contains(&c.as_str()) {
+            bail!(
+                "--cameras: unknown camera `{c}` (allowed: {}, or none)",
+                haptic_eval::episode::CAMERAS.join(", ")
+            );
+        }
+    }
+    Ok(cams)
+}
+
+/// The spec of a `generate` command line.
+pub fn generate_spec(a: &GenerateArgs) -> Result<GenerateSpec> {
+    let mut spec = if a.paper {
+        GenerateSpec::paper(a.seed)
+    } else {
+        let scenario = a.scenario.clone().unwrap_or_default();
+        if a.success + a.faulty == 0 {
+            bail!("generate: ask for episodes with --success N and/or --faulty M (or --paper)");
+        }
+        GenerateSpec {
+            scenarios: vec![ScenarioCounts {
+                scenario,
+                success: a.success,
+                faulty: a.faulty,
+            }],
+            seed: a.seed,
+            cameras: vec![],
+            width: 128,
+            height: 128,
+            shard: None,
+        }
+    };
+    spec.cameras = parse_cameras(&a.cameras)?;
+    (spec.width, spec.height) = parse_size(&a.size)?;
+    spec.shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    Ok(spec)
+}
+
+pub fn run_generate(a: &GenerateArgs) -> Result<()> {
+    let spec = generate_spec(a)?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let total = spec.plan()?.len();
+    let pb = ProgressBar::new(total as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {per_sec}  ETA {eta}  {msg}",
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .progress_chars("=> "),
+    );
+    let tty = std::io::stderr().is_terminal();
+    let t0 = Instant::now();
+    let stop = AtomicBool::new(false);
+    let mut first = true;
+    let mut successes = 0usize;
+    let mut made = 0usize;
+    let times = generate::generate(&spec, &a.out, jobs, &stop, &mut |p, _| {
+        if first {
+            first = false;
+            if p.resumed > 0 {
+                eprintln!(
+                    "resuming {}: {} of {} episodes already there",
+                    a.out.display(),
+                    p.resumed,
+                    p.total
+                );
+                pb.set_position(p.resumed as u64);
+                pb.reset_eta();
+            }
+        }
+        made += 1;
+        successes += p.success as usize;
+        pb.set_position(p.done as u64);
+        pb.set_message(format!(
+            "{} seed {} {}: {}",
+            p.episode.scenario, p.episode.seed, p.episode.fault, p.reason
+        ));
+        if !tty && (p.done % 10 == 0 || p.done == p.total) {
+            let rate = made as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+            eprintln!(
+                "{}/{} episodes, {rate:.2} episodes/s, ETA {:.0} s",
+                p.done,
+                p.total,
+                (p.total - p.done) as f64 / rate.max(1e-9)
+            );
+        }
+    });
+    pb.finish_and_clear();
+    let times = times.with_context(|| format!("generating into {}", a.out.display()))?;
+    let ds = Dataset::open(&a.out)?;
+    let secs = t0.elapsed().as_secs_f64();
+    say!(
+        "{}: {} episodes, {} frames ({} new episodes, {} successes among them, in {:.1} s, {:.2} episodes/s on {jobs} jobs)",
+        a.out.display(),
+        ds.info().total_episodes,
+        ds.info().total_frames,
+        made,
+        successes,
+        secs,
+        made as f64 / secs.max(1e-9)
+    );
+    if made > 0 {
+        say!(
+            "time per stage, summed over jobs: simulate {:.1} s, encode {:.1} s, write {:.1} s",
+            times.simulate_s,
+            times.encode_s,
+            times.write_s
+        );
+    }
+    Ok(())
+}
+
+pub fn run_merge(shards: &[PathBuf], out: &Path) -> Result<()> {
+    let refs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
+    let n = merge::merge(&refs, out).with_context(|| format!("merging into {}", out.display()))?;
+    say!(
+        "{}: {n} episodes from {} shards",
+        out.display(),
+        shards.len()
+    );
+    Ok(())
+}
+
+pub fn run_reward(a: &RewardArgs) -> Result<()> {
+    if a.print_config {
+        say!("{}", RewardConfig::default_toml());
+        return Ok(());
+    }
+    let cfg = match &a.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            RewardConfig::from_toml_str(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => RewardConfig::default(),
+    };
+    let ds = Dataset::open(&a.dataset)?;
+    let out = rewards::reward_dataset(&ds, &cfg)?;
+    if a.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "dataset": a.dataset,
+                "calibration": out.calibration,
+                "summary": out.summary,
+            }))?
+        );
+    } else {
+        print_summary(&ds, &out);
+    }
+    Ok(())
+}
+
+fn print_summary(ds: &Dataset, out: &RewardOutput) {
+    let s = &out.summary;
+    say!(
+        "{}: {} episodes, {} steps ({} holding, {} slip); wrote {}/",
+        ds.root().display(),
+        s.episodes,
+        s.steps,
+        s.holding_steps,
+        s.slip_steps,
+        ds.root().join(rewards::REWARDS_DIR).display()
+    );
+    say!(
+        "calibration: scale {:.3} N, f in [{:.3}, {:.3}], p_max {:.3}, c_max {:.3}, delta {:.3}, c_op {:.3}, d_f {:.3}",
+        out.calibration.scale,
+        out.calibration.f_min,
+        out.calibration.f_max,
+        out.calibration.p_max,
+        out.calibration.c_max,
+        out.calibration.delta,
+        out.calibration.c_op,
+        out.calibration.d_f
+    );
+    say!(
+        "{:<10} {:>8} {:>12} {:>10} {:>12}",
+        "outcome",
+        "episodes",
+        "R_episode",
+        "risk",
+        "mean weight"
+    );
+    for o in &s.by_outcome {
+        let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+        say!(
+            "{:<10} {:>8} {:>12} {:>10} {:>12}",
+            format!("{:?}", o.outcome).to_lowercase(),
+            o.episodes,
+            f(o.mean_r_episode),
+            f(o.mean_risk),
+            f(o.mean_weight)
+        );
+    }
+    say!(
+        "{:<40} {:>8} {:>9} {:>12} {:>10} {:>12}",
+        "task",
+        "episodes",
+        "successes",
+        "R_episode",
+        "risk",
+        "mean weight"
+    );
+    for t in &s.by_task {
+        let name = ds
+            .tasks()
+            .get(t.task_index as usize)
+            .cloned()
+            .unwrap_or_default();
+        let name: String = name.chars().take(38).collect();
+        say!(
+            "{:<40} {:>8} {:>9} {:>12.3} {:>10.3} {:>12.3}",
+            name,
+            t.episodes,
+            t.successes,
+            t.mean_r_episode,
+            t.mean_risk,
+            t.mean_weight
+        );
+    }
+}
