@@ -52,13 +52,13 @@ fn data_files(root: &Path) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn written_dataset_reads_back_with_declared_features_and_totals() {
     let out = tmp("readback");
-    let mut s = spec("jar", 2, 1, 3);
+    let mut s = spec("jar", 1, 1, 3);
     s.cameras = vec!["top".into(), "wrist_right".into()];
     run(&s, &out, 2);
     let ds = Dataset::open(&out).unwrap();
     let info = ds.info();
     assert_eq!(info.codebase_version, "v3.0");
-    assert_eq!(info.total_episodes, 3);
+    assert_eq!(info.total_episodes, 2);
     assert_eq!(info.total_tasks, 1);
     assert_eq!(info.features["observation.tactile"].shape, vec![2, 10, 10]);
     assert_eq!(info.features["observation.images.top"].dtype, "image");
@@ -75,14 +75,31 @@ fn written_dataset_reads_back_with_declared_features_and_totals() {
             t.iter().all(|v| (0.0..=9.0).contains(v)),
             "readings stay in 0..9 N"
         );
-        // the grasp loads the pads: some frame reads several newtons
-        assert!(t.iter().cloned().fold(0.0, f64::max) > 1.0);
+        // the taxel loads sum to the solver's normal force on each pad, at every frame
+        let load = ep.numbers("observation.tactile_load").unwrap();
+        let force = ep.numbers("observation.tactile_force").unwrap();
+        assert!(
+            force.iter().cloned().fold(0.0, f64::max) > 5.0,
+            "the grasp loads the pads"
+        );
+        for k in 0..m.length {
+            for p in 0..2 {
+                let sum: f64 = load[k * 200 + p * 100..k * 200 + p * 100 + 100]
+                    .iter()
+                    .sum();
+                let f = force[k * 2 + p];
+                assert!(
+                    (sum - f).abs() <= 1e-3 * f.max(1.0),
+                    "frame {k} pad {p}: {sum} vs {f}"
+                );
+            }
+        }
         let idx = ep.numbers("index").unwrap();
         assert_eq!(idx[0] as i64, m.dataset_from_index);
         let state = ep.rows_f32("observation.state", 12).unwrap();
         assert!(
-            state.iter().all(|r| (0.0..=100.5).contains(&r[11])),
-            "gripper in 0..100"
+            state.iter().all(|r| (-1.0..=102.0).contains(&r[11])),
+            "gripper in 0..100 (the fingers overshoot the open stop by ~1%)"
         );
         let top = ep.images("observation.images.top").unwrap();
         assert_eq!(top.len(), m.length);

@@ -166,7 +166,8 @@ pub struct StageTimes {
 }
 
 /// Generates (or resumes) the dataset at `out`. `on_commit` is called after each
-/// committed episode; `stop` ends the run cleanly after the episodes in flight.
+/// committed episode; setting `stop` ends the run cleanly: nothing more is committed,
+/// and the episodes in flight are dropped (a re-run makes them again).
 pub fn generate(
     spec: &GenerateSpec,
     out: &Path,
@@ -263,7 +264,9 @@ pub fn generate(
                     break;
                 }
             }
-            while let Some((enc, sim, encode)) = pending.remove(&want) {
+            while !stop.load(Ordering::Relaxed)
+                && let Some((enc, sim, encode)) = pending.remove(&want)
+            {
                 let t0 = std::time::Instant::now();
                 let progress = Progress {
                     done: resumed + want + 1,
@@ -284,7 +287,7 @@ pub fn generate(
                 on_commit(&progress, &enc);
                 want += 1;
             }
-            if result.is_err() {
+            if result.is_err() || stop.load(Ordering::Relaxed) {
                 break;
             }
         }

@@ -1,0 +1,211 @@
+//! `generate` and `reward` from the command line: killed mid-run, the dataset holds
+//! exactly the finished episodes and a re-run completes it; pyarrow and pandas read
+//! what we wrote against its own info.json.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("haptic-twin-dscli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn python() -> Option<PathBuf> {
+    let p = std::env::var_os("HAPTIC_TWIN_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
+    p.is_file().then_some(p)
+}
+
+fn committed(out: &Path) -> usize {
+    std::fs::read(out.join("meta/info.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["total_episodes"].as_u64())
+        .unwrap_or(0) as usize
+}
+
+#[test]
+fn killed_generation_leaves_its_finished_episodes_and_resumes() {
+    let out = scratch("kill");
+    let args = |o: &Path| {
+        let mut c = bin();
+        c.args([
+            "generate",
+            "--scenario",
+            "jar",
+            "--success",
+            "5",
+            "--faulty",
+            "1",
+            "--seed",
+            "7",
+            "--jobs",
+            "1",
+            "--out",
+        ])
+        .arg(o);
+        c
+    };
+    let mut child = args(&out).spawn().unwrap();
+    let t0 = Instant::now();
+    while committed(&out) < 2 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "generation made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL: no clean-up runs
+    child.wait().unwrap();
+    let ds =
+        haptic_eval::dataset::Dataset::open(&out).expect("the killed run left a readable dataset");
+    let n = ds.episodes().len();
+    assert!((2..6).contains(&n), "{n} episodes");
+    for i in 0..n {
+        let ep = ds
+            .episode(i, None)
+            .expect("every committed episode reads back");
+        assert_eq!(ep.len(), ds.episodes()[i].length);
+    }
+    let st = args(&out).output().unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&st.stderr).contains(&format!("{n} of 6 episodes already there"))
+    );
+    assert_eq!(committed(&out), 6);
+    // the resumed dataset equals an uninterrupted one, byte for byte
+    let fresh = scratch("fresh");
+    assert!(args(&fresh).output().unwrap().status.success());
+    for i in 0..6 {
+        let f = format!("data/chunk-000/file-{i:03}.parquet");
+        assert_eq!(
+            std::fs::read(out.join(&f)).unwrap(),
+            std::fs::read(fresh.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+    // the reward command writes its tables and a summary
+    let r = bin()
+        .args(["reward", "--dataset"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        text.contains("success") && text.contains("calibration"),
+        "{text}"
+    );
+    for f in ["calibration.json", "steps.parquet", "episodes.parquet"] {
+        assert!(out.join("meta/rewards").join(f).is_file(), "{f}");
+    }
+    // read by pyarrow + pandas against info.json
+    match python() {
+        None if std::env::var_os("CI").is_some() => {
+            panic!("CI needs .venv/bin/python (scripts/setup-python.sh)")
+        }
+        None => eprintln!(
+            "SKIP (pyarrow check): no Python with pyarrow (.venv/bin/python or HAPTIC_TWIN_PYTHON); scripts/test makes one"
+        ),
+        Some(py) => {
+            let script =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_lerobot.py");
+            let o = Command::new(py).arg(script).arg(&out).output().unwrap();
+            assert!(
+                o.status.success(),
+                "pyarrow check failed: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+        }
+    }
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&fresh).ok();
+}
+
+#[test]
+fn bad_generate_and_reward_arguments_name_what_is_wrong() {
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &[
+                "generate",
+                "--scenario",
+                "jar",
+                "--success",
+                "1",
+                "--out",
+                "/tmp/x",
+                "--shard",
+                "2/2",
+            ],
+            "0..N",
+        ),
+        (
+            &[
+                "generate",
+                "--scenario",
+                "jar",
+                "--success",
+                "1",
+                "--out",
+                "/tmp/x",
+                "--cameras",
+                "front",
+            ],
+            "unknown camera `front`",
+        ),
+        (
+            &[
+                "generate",
+                "--scenario",
+                "jar",
+                "--success",
+                "1",
+                "--out",
+                "/tmp/x",
+                "--size",
+                "12",
+            ],
+            "WxH",
+        ),
+        (
+            &[
+                "generate",
+                "--scenario",
+                "nope",
+                "--success",
+                "1",
+                "--out",
+                "/tmp/haptic-nope",
+            ],
+            "unknown scenario",
+        ),
+        (
+            &["reward", "--dataset", "/nonexistent/ds"],
+            "no such dataset folder",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = bin().args(args).output().unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
