@@ -17,6 +17,7 @@ macro_rules! say {
 
 mod bench;
 mod cmd_dataset;
+mod cmd_train;
 mod scenario_arg;
 
 #[derive(Parser)]
@@ -83,6 +84,10 @@ enum Command {
     /// Compute the paper's offline tactile safety reward (§III-A) for a dataset and
     /// write meta/rewards/.
     Reward(cmd_dataset::RewardArgs),
+    /// Train a policy on datasets: a flow-matching baseline or an SA-RWFM teacher.
+    Train(cmd_train::TrainArgs),
+    /// Distil an SA-RWFM teacher into a student that needs no tactile input.
+    Distill(cmd_train::DistillArgs),
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
@@ -234,6 +239,8 @@ fn run(cli: Cli) -> Result<()> {
             action: DatasetAction::Merge { shards, out },
         } => cmd_dataset::run_merge(&shards, &out)?,
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
+        Command::Train(a) => cmd_train::run_train(&a)?,
+        Command::Distill(a) => cmd_train::run_distill(&a)?,
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ pub mod error;
 pub mod expert;
 pub mod reward;
 pub mod scenario;
+pub mod training;
 pub mod units;
 
 pub use error::{EvalError, Result};

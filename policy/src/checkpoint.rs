@@ -1,6 +1,8 @@
 //! Checkpoints: a folder with `model.safetensors` (weights) and `model.json`
 //! (config, init seed, training state), plus `optimizer.safetensors` (AdamW moments)
-//! and `anchor.safetensors` (SA-RWFM's θ0) when a trainer saved it.
+//! and `anchor.safetensors` (SA-RWFM's θ0) when a trainer saved it. A checkpoint can
+//! also be named by its weights file, `NAME.safetensors`: then the others sit beside
+//! it as `NAME.json`, `NAME.optimizer.safetensors` and `NAME.anchor.safetensors`.
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +58,53 @@ pub struct CheckpointMeta {
     pub train: Option<TrainState>,
 }
 
+/// The files of a checkpoint named by a folder or by its `.safetensors` weights file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckpointPaths {
+    /// Weights (safetensors).
+    pub weights: PathBuf,
+    /// Config and training state (JSON).
+    pub config: PathBuf,
+    /// AdamW moments (safetensors).
+    pub optimizer: PathBuf,
+    /// SA-RWFM anchor θ0 (safetensors).
+    pub anchor: PathBuf,
+}
+
+impl CheckpointPaths {
+    /// The files of checkpoint `path` (a folder, or `NAME.safetensors`).
+    pub fn of(path: &Path) -> Self {
+        if path.extension().is_some_and(|e| e == "safetensors") {
+            let beside = |suffix: &str| {
+                let mut n = path.file_stem().unwrap_or_default().to_os_string();
+                n.push(suffix);
+                path.with_file_name(n)
+            };
+            CheckpointPaths {
+                weights: path.to_path_buf(),
+                config: beside(".json"),
+                optimizer: beside(".optimizer.safetensors"),
+                anchor: beside(".anchor.safetensors"),
+            }
+        } else {
+            CheckpointPaths {
+                weights: path.join(WEIGHTS_FILE),
+                config: path.join(CONFIG_FILE),
+                optimizer: path.join(OPTIMIZER_FILE),
+                anchor: path.join(ANCHOR_FILE),
+            }
+        }
+    }
+
+    /// Creates the folder the files go into.
+    pub fn create_dir(&self) -> Result<()> {
+        if let Some(dir) = self.weights.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| PolicyError::io(dir, e))?;
+        }
+        Ok(())
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file, so a crash never leaves a
 /// half-written file under the final name.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -86,20 +135,22 @@ pub(crate) fn save_tensors_atomic(
     std::fs::rename(&tmp, path).map_err(|e| PolicyError::io(path, e))
 }
 
-/// Saves a model's weights and config into folder `dir` (created if needed).
+/// Saves a model's weights and config as checkpoint `dir` (a folder, created if
+/// needed, or a `NAME.safetensors` path; see [`CheckpointPaths`]).
 pub fn save_model(
     dir: &Path,
     model: &FlowModel,
     params: &ParamStore,
     train: Option<TrainState>,
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| PolicyError::io(dir, e))?;
+    let paths = CheckpointPaths::of(dir);
+    paths.create_dir()?;
     let map = params
         .vars()
         .into_iter()
         .map(|(k, v)| (k, v.as_tensor().clone()))
         .collect();
-    save_tensors_atomic(&map, &dir.join(WEIGHTS_FILE))?;
+    save_tensors_atomic(&map, &paths.weights)?;
     let meta = CheckpointMeta {
         format: FORMAT.to_string(),
         model: model.config().clone(),
@@ -107,7 +158,7 @@ pub fn save_model(
         num_params: params.num_params(),
         train,
     };
-    let path = dir.join(CONFIG_FILE);
+    let path = paths.config;
     let json = serde_json::to_vec_pretty(&meta).map_err(|source| PolicyError::Json {
         path: path.clone(),
         source,
@@ -115,9 +166,9 @@ pub fn save_model(
     write_atomic(&path, &json)
 }
 
-/// Reads `model.json` of checkpoint folder `dir`.
+/// Reads the config (`model.json`) of checkpoint `dir`.
 pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
-    let path = dir.join(CONFIG_FILE);
+    let path = CheckpointPaths::of(dir).config;
     let text = std::fs::read_to_string(&path).map_err(|e| PolicyError::io(&path, e))?;
     let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|source| PolicyError::Json {
         path: path.clone(),
@@ -132,12 +183,12 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
     Ok(meta)
 }
 
-/// Loads the model of checkpoint folder `dir` (CPU). A weights file with a missing,
+/// Loads the model of checkpoint `dir` (CPU; a folder or `NAME.safetensors`). A weights file with a missing,
 /// misshapen or unknown tensor is an error naming the tensor.
 pub fn load_model(dir: &Path) -> Result<(FlowModel, ParamStore, CheckpointMeta)> {
     let meta = read_meta(dir)?;
     let params = ParamStore::new(meta.init_seed);
     let model = FlowModel::new(&meta.model, params.var_builder(&Device::Cpu))?;
-    params.load(&dir.join(WEIGHTS_FILE))?;
+    params.load(&CheckpointPaths::of(dir).weights)?;
     Ok((model, params, meta))
 }

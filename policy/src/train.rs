@@ -28,7 +28,7 @@ use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::Batch;
-use crate::checkpoint::{self, ANCHOR_FILE, OPTIMIZER_FILE, TrainState};
+use crate::checkpoint::{self, CheckpointPaths, TrainState};
 use crate::distill::blend_targets;
 use crate::error::{PolicyError, Result};
 use crate::flow_matching::{TimeSampling, draw_flow, masked_per_sample_loss};
@@ -259,14 +259,15 @@ impl Trainer {
     /// (`model.json`: step count, generator state, settings), optimizer moments and
     /// the anchor reference.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir).map_err(|e| PolicyError::io(dir, e))?;
-        self.opt.save_state(&dir.join(OPTIMIZER_FILE))?;
+        let paths = CheckpointPaths::of(dir);
+        paths.create_dir()?;
+        self.opt.save_state(&paths.optimizer)?;
         if let Some((_, reference)) = &self.anchor {
             let map: HashMap<String, Tensor> = reference
                 .iter()
                 .map(|(k, v)| (k.clone(), v.clone()))
                 .collect();
-            checkpoint::save_tensors_atomic(&map, &dir.join(ANCHOR_FILE))?;
+            checkpoint::save_tensors_atomic(&map, &paths.anchor)?;
         }
         let state = TrainState {
             step: self.opt.step_count(),
@@ -289,13 +290,15 @@ impl Trainer {
         let mut trainer = Self::new(model, params, cfg)?;
         if let Some(s) = state {
             if s.optimizer_state {
-                trainer.opt.load_state(&dir.join(OPTIMIZER_FILE), s.step)?;
+                trainer
+                    .opt
+                    .load_state(&CheckpointPaths::of(dir).optimizer, s.step)?;
             } else {
                 trainer.opt.set_step_count(s.step);
             }
             trainer.rng = SeededRng::from_state(s.rng_state);
             if s.anchor {
-                let path = dir.join(ANCHOR_FILE);
+                let path = CheckpointPaths::of(dir).anchor;
                 let map = candle_core::safetensors::load(&path, trainer.model.device())
                     .map_err(|source| PolicyError::Safetensors { path, source })?;
                 trainer.set_anchor(Some(map.into_iter().collect()))?;

@@ -173,7 +173,8 @@ pub fn write_reward_tables(root: &Path, out: &RewardOutput) -> Result<(), Datase
 /// from `meta/rewards/` (for the teacher's training).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RewardTables {
-    /// By global frame `index`: (episode_index, frame_index, z_chunk, advantage, weight).
+    /// By global frame `index`: (episode_index, frame_index, chunk_return, advantage,
+    /// weight).
     pub steps: Vec<(i64, i64, f64, f64, f64)>,
     /// By episode: (episode_index, z_epi, r_episode).
     pub episodes: Vec<(i64, f64, f64)>,

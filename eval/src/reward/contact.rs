@@ -132,6 +132,17 @@ pub fn side_deltas(prev: Option<&StepContact>, cur: &StepContact) -> [Option<Sid
     out
 }
 
+/// Default margin of [`gripper_closing`] (LeRobot gripper units, 0..100).
+pub const GRIPPER_LEAD: f32 = 1.0;
+
+/// The gripper is closed or closing at a frame: its command (`action`, 0..100) is
+/// tighter than its measured position (`state`) by more than `lead`. A gripper that
+/// holds an object is always commanded past where the object stops it; one that is
+/// open, opening or at rest is not. Works for any LeRobot dataset that records both.
+pub fn gripper_closing(state: f32, action: f32, lead: f32) -> bool {
+    action < state - lead
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,15 +205,4 @@ mod tests {
         };
         assert!(!StepContact::new(&frame, true, 1.0, &both).holding);
     }
-}
-
-/// Default margin of [`gripper_closing`] (LeRobot gripper units, 0..100).
-pub const GRIPPER_LEAD: f32 = 1.0;
-
-/// The gripper is closed or closing at a frame: its command (`action`, 0..100) is
-/// tighter than its measured position (`state`) by more than `lead`. A gripper that
-/// holds an object is always commanded past where the object stops it; one that is
-/// open, opening or at rest is not. Works for any LeRobot dataset that records both.
-pub fn gripper_closing(state: f32, action: f32, lead: f32) -> bool {
-    action < state - lead
 }

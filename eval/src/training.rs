@@ -1,0 +1,694 @@
+//! Training policies on datasets: frames of LeRobot v3 datasets become the policy
+//! crate's samples (observation at frame `t`, the next `K` actions as the target
+//! chunk, padded past the episode's end), and the reward tables become SA-RWFM's
+//! per-sample scores. Nothing here knows the simulator.
+
+use haptic_policy::observation::{CameraFrame, Observation, TactileMaps};
+use haptic_policy::{ModelConfig, ObsMode, RewardScores, Sample, SeededRng};
+
+use crate::dataset::encode::{ACTION, ENV_STATE, IMAGES, STATE, TACTILE, decode_png};
+use crate::dataset::rewards::read_reward_tables;
+use crate::dataset::{Dataset, DatasetError};
+
+/// One episode's frames, as the trainer reads them.
+#[derive(Debug, Clone)]
+pub struct TrainEpisode {
+    /// Index of the dataset among those given, and of the episode in it.
+    pub dataset: usize,
+    pub episode_index: i64,
+    /// Task index in the model's task list.
+    pub task: usize,
+    pub instruction: String,
+    pub state: Vec<[f32; 12]>,
+    pub action: Vec<[f32; 12]>,
+    pub object: Vec<[f32; 7]>,
+    pub tactile: Option<Vec<TactileMaps>>,
+    /// Camera frames per frame, in the model's camera order (images mode only).
+    pub images: Option<Vec<Vec<CameraFrame>>>,
+    /// Per frame: SA-RWFM chunk return (reward tables), when read.
+    pub chunk_return: Option<Vec<f32>>,
+    /// The episode's `R_episode`, when read.
+    pub r_episode: Option<f32>,
+}
+
+/// A sample's address: (episode position in [`TrainSet::episodes`], frame).
+pub type SampleAddr = (usize, usize);
+
+/// The training set: episodes, and sample addresses `(episode, frame)`.
+#[derive(Debug, Clone)]
+pub struct TrainSet {
+    pub episodes: Vec<TrainEpisode>,
+    pub samples: Vec<(usize, usize)>,
+}
+
+/// What to read.
+#[derive(Debug, Clone, Copy)]
+pub struct ReadOptions {
+    pub tactile: bool,
+    pub rewards: bool,
+    /// Use every `stride`-th frame as a sample start (1 = all).
+    pub stride: usize,
+}
+
+/// The task of an episode in the model's list: our `scenario` column, else the task
+/// string matched against the scenarios' instructions.
+fn task_of(cfg: &ModelConfig, ds: &Dataset, i: usize) -> Result<usize, DatasetError> {
+    let meta = &ds.episodes()[i];
+    if let Some(o) = &meta.outcome
+        && let Some(t) = cfg.task_index(&o.scenario)
+    {
+        return Ok(t);
+    }
+    let instr = meta.tasks.first().cloned().unwrap_or_default();
+    for name in crate::scenario::known_scenarios() {
+        if let Ok(s) = crate::scenario::Scenario::resolve(&name)
+            && s.instruction == instr
+            && let Some(t) = cfg.task_index(&name)
+        {
+            return Ok(t);
+        }
+    }
+    Err(DatasetError::Invalid(format!(
+        "{}: episode {i}'s task `{instr}` is none of the model's tasks ({})",
+        ds.root().display(),
+        cfg.tasks
+            .iter()
+            .map(|t| t.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )))
+}
+
+fn rows<const N: usize>(v: &[f64]) -> Vec<[f32; N]> {
+    v.chunks_exact(N)
+        .map(|r| std::array::from_fn(|k| r[k] as f32))
+        .collect()
+}
+
+/// Reads the datasets' episodes for a model.
+pub fn read_train_set(
+    datasets: &[Dataset],
+    cfg: &ModelConfig,
+    opts: ReadOptions,
+) -> Result<TrainSet, DatasetError> {
+    let mut episodes = vec![];
+    for (d, ds) in datasets.iter().enumerate() {
+        ds.require(&[STATE, ACTION], "training")?;
+        if cfg.obs_mode == ObsMode::State {
+            ds.require(&[ENV_STATE], "a state-mode policy (the object pose)")?;
+        }
+        if opts.tactile {
+            ds.require(&[TACTILE], "the tactile teacher")?;
+        }
+        let image_keys: Vec<String> = cfg.cameras.iter().map(|c| format!("{IMAGES}{c}")).collect();
+        if cfg.obs_mode == ObsMode::Images {
+            let keys: Vec<&str> = image_keys.iter().map(|s| s.as_str()).collect();
+            ds.require(&keys, "an images-mode policy")?;
+        }
+        for (k, f) in [(STATE, 12), (ACTION, 12)] {
+            let n = ds.info().features[k].numel();
+            if n != f {
+                return Err(DatasetError::Invalid(format!(
+                    "{}: `{k}` has {n} values, the bimanual SO-101 model reads {f}",
+                    ds.root().display()
+                )));
+            }
+        }
+        let tables = if opts.rewards {
+            Some(read_reward_tables(ds)?)
+        } else {
+            None
+        };
+        let mut cols = vec![STATE, ACTION];
+        if ds.has(ENV_STATE) {
+            cols.push(ENV_STATE);
+        }
+        if opts.tactile {
+            cols.push(TACTILE);
+        }
+        if cfg.obs_mode == ObsMode::Images {
+            cols.extend(image_keys.iter().map(|s| s.as_str()));
+        }
+        for i in 0..ds.episodes().len() {
+            let ep = ds.episode(i, Some(&cols))?;
+            let n = ep.len();
+            let task = task_of(cfg, ds, i)?;
+            let object = if ds.has(ENV_STATE) {
+                rows::<7>(ep.numbers(ENV_STATE)?)
+            } else {
+                vec![[0.0; 7]; n]
+            };
+            let tactile = if opts.tactile {
+                let t = ep.numbers(TACTILE)?;
+                Some(
+                    t.chunks_exact(200)
+                        .map(|f| {
+                            std::array::from_fn(|p| {
+                                std::array::from_fn(|r| {
+                                    std::array::from_fn(|c| f[p * 100 + r * 10 + c] as f32)
+                                })
+                            })
+                        })
+                        .collect(),
+                )
+            } else {
+                None
+            };
+            let images = if cfg.obs_mode == ObsMode::Images {
+                let mut per_frame: Vec<Vec<CameraFrame>> = vec![vec![]; n];
+                for (c, key) in cfg.cameras.iter().zip(&image_keys) {
+                    for (k, png) in ep.images(key)?.iter().enumerate() {
+                        let (w, h, rgb) = decode_png(png)?;
+                        per_frame[k].push(CameraFrame {
+                            camera: c.clone(),
+                            width: w as usize,
+                            height: h as usize,
+                            rgb,
+                        });
+                    }
+                }
+                Some(per_frame)
+            } else {
+                None
+            };
+            let (chunk_return, r_episode) = match &tables {
+                Some(t) => {
+                    let m = &ep.meta;
+                    let from = m.dataset_from_index as usize;
+                    let cr = t.steps[from..from + n].iter().map(|s| s.2 as f32).collect();
+                    let re = t
+                        .episodes
+                        .iter()
+                        .find(|e| e.0 == m.episode_index)
+                        .map(|e| e.2 as f32)
+                        .ok_or_else(|| {
+                            DatasetError::Invalid(format!(
+                                "{}: the reward tables have no episode {}",
+                                ds.root().display(),
+                                m.episode_index
+                            ))
+                        })?;
+                    (Some(cr), Some(re))
+                }
+                None => (None, None),
+            };
+            episodes.push(TrainEpisode {
+                dataset: d,
+                episode_index: ep.meta.episode_index,
+                task,
+                instruction: ep.meta.tasks.first().cloned().unwrap_or_default(),
+                state: rows::<12>(ep.numbers(STATE)?),
+                action: rows::<12>(ep.numbers(ACTION)?),
+                object,
+                tactile,
+                images,
+                chunk_return,
+                r_episode,
+            });
+        }
+    }
+    let stride = opts.stride.max(1);
+    let samples = episodes
+        .iter()
+        .enumerate()
+        .flat_map(|(e, ep)| (0..ep.state.len()).step_by(stride).map(move |t| (e, t)))
+        .collect();
+    Ok(TrainSet { episodes, samples })
+}
+
+impl TrainSet {
+    /// The sample at `(episode, t)`: observation at `t`, target chunk `t..t+K`
+    /// (the last action repeated past the end, those steps marked invalid).
+    pub fn sample(&self, cfg: &ModelConfig, (e, t): (usize, usize)) -> Sample {
+        let ep = &self.episodes[e];
+        let n = ep.action.len();
+        let k = cfg.chunk_len;
+        let mut actions = Vec::with_capacity(k * 12);
+        let mut valid = Vec::with_capacity(k);
+        for h in 0..k {
+            let i = (t + h).min(n - 1);
+            actions.extend_from_slice(&ep.action[i]);
+            valid.push(t + h < n);
+        }
+        Sample {
+            obs: Observation {
+                joint_state: ep.state[t].to_vec(),
+                object_pose: Some(ep.object[t].to_vec()),
+                images: ep.images.as_ref().map(|v| v[t].clone()),
+                tactile: ep.tactile.as_ref().map(|v| v[t]),
+                task_index: ep.task,
+                instruction: ep.instruction.clone(),
+            },
+            actions,
+            step_valid: valid.iter().any(|v| !v).then_some(valid),
+            dof_mask: None,
+        }
+    }
+
+    /// SA-RWFM scores of samples: chunk return and episode reward from the reward
+    /// tables, grouped by task.
+    pub fn scores(&self, idx: &[(usize, usize)]) -> Result<RewardScores, DatasetError> {
+        let mut s = RewardScores::default();
+        for &(e, t) in idx {
+            let ep = &self.episodes[e];
+            let (Some(cr), Some(re)) = (&ep.chunk_return, ep.r_episode) else {
+                return Err(DatasetError::Invalid(
+                    "the training set was read without reward tables".into(),
+                ));
+            };
+            s.chunk.push(cr[t]);
+            s.episode.push(re);
+            s.group.push(ep.task as u32);
+        }
+        Ok(s)
+    }
+
+    /// A random batch of sample addresses (with replacement), from `rng`.
+    pub fn draw(&self, rng: &mut SeededRng, batch: usize) -> Vec<(usize, usize)> {
+        (0..batch)
+            .map(|_| self.samples[(rng.next_u64() % self.samples.len() as u64) as usize])
+            .collect()
+    }
+
+    /// Splits off every `k`-th episode (by position) as validation samples.
+    pub fn split_validation(&self, every: usize) -> (Vec<SampleAddr>, Vec<SampleAddr>) {
+        let every = every.max(2);
+        self.samples
+            .iter()
+            .partition(|(e, _)| e % every != every - 1)
+    }
+
+    /// Mean and std of state, action and object rows over all frames (for the model's
+    /// normalisation).
+    pub fn fit_normalization(&self, cfg: &mut ModelConfig) -> Result<(), DatasetError> {
+        let err = |e: haptic_policy::PolicyError| DatasetError::Invalid(e.to_string());
+        let st: Vec<&[f32]> = self
+            .episodes
+            .iter()
+            .flat_map(|e| e.state.iter().map(|r| r.as_slice()))
+            .collect();
+        let ac: Vec<&[f32]> = self
+            .episodes
+            .iter()
+            .flat_map(|e| e.action.iter().map(|r| r.as_slice()))
+            .collect();
+        let ob: Vec<&[f32]> = self
+            .episodes
+            .iter()
+            .flat_map(|e| e.object.iter().map(|r| r.as_slice()))
+            .collect();
+        let (m, s) = haptic_policy::config::fit_mean_std(&st, 12, 1.0).map_err(err)?;
+        cfg.norm.state_mean = m;
+        cfg.norm.state_std = s;
+        let (m, s) = haptic_policy::config::fit_mean_std(&ac, 12, 1.0).map_err(err)?;
+        cfg.norm.action_mean = m;
+        cfg.norm.action_std = s;
+        let (m, s) = haptic_policy::config::fit_mean_std(&ob, 7, 0.01).map_err(err)?;
+        cfg.norm.object_mean = m;
+        cfg.norm.object_std = s;
+        Ok(())
+    }
+}
+
+// ---- training loops -------------------------------------------------------------
+
+use std::path::{Path, PathBuf};
+
+use candle_core::Device;
+use haptic_policy::checkpoint::{CheckpointPaths, load_model};
+use haptic_policy::distill::{
+    TeacherTargets, student_from_teacher, teacher_from_baseline, teacher_targets,
+};
+use haptic_policy::{
+    Batch, FlowModel, LossCsv, ParamStore, PolicyKind, StepStats, TrainConfig, Trainer,
+};
+
+fn perr(e: haptic_policy::PolicyError) -> DatasetError {
+    DatasetError::Invalid(e.to_string())
+}
+
+/// Settings of `haptic-twin train` and `distill`.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Optimizer steps (in all, counting those of a resumed checkpoint).
+    pub steps: u64,
+    pub batch: usize,
+    pub seed: u64,
+    pub lr: f64,
+    /// Sample every `stride`-th frame.
+    pub stride: usize,
+    /// Save the checkpoint every this many steps (and at the end).
+    pub save_every: u64,
+    /// Compute the validation loss every this many steps.
+    pub val_every: u64,
+    /// Continue from the checkpoint at the output path when it holds a train state.
+    pub resume: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            steps: 2000,
+            batch: 64,
+            seed: 0,
+            lr: 1e-3,
+            stride: 1,
+            save_every: 500,
+            val_every: 100,
+            resume: false,
+        }
+    }
+}
+
+/// Where training writes: the checkpoint and its loss curve.
+pub fn loss_csv_path(out: &Path) -> PathBuf {
+    let p = CheckpointPaths::of(out);
+    p.config.with_extension("loss.csv")
+}
+
+fn batch_of(
+    set: &TrainSet,
+    cfg: &haptic_policy::ModelConfig,
+    idx: &[(usize, usize)],
+) -> Result<Batch, DatasetError> {
+    let samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
+    Batch::from_samples(&samples, cfg, &Device::Cpu).map_err(perr)
+}
+
+/// A fixed validation batch: up to `n` samples spread over the held-out episodes.
+fn validation(val: &[(usize, usize)], n: usize) -> Vec<(usize, usize)> {
+    if val.is_empty() {
+        return vec![];
+    }
+    let step = (val.len() / n.max(1)).max(1);
+    val.iter().step_by(step).take(n).copied().collect()
+}
+
+/// The generator of step `step`'s batch: any step's batch is known without replaying
+/// the run, so a resumed run draws what the uninterrupted one would have.
+fn step_rng(seed: u64, step: u64) -> SeededRng {
+    SeededRng::new(seed ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// Trains a baseline (plain flow matching, no tactile input) or an SA-RWFM teacher
+/// (initialised from and anchored to `baseline`, weighted by the reward tables).
+/// `on_step` sees every step's statistics and the validation loss when computed.
+pub fn train(
+    kind: PolicyKind,
+    obs_mode: ObsMode,
+    datasets: &[Dataset],
+    baseline: Option<&Path>,
+    out: &Path,
+    opts: &TrainOptions,
+    on_step: &mut dyn FnMut(&StepStats, Option<f32>),
+) -> Result<Trainer, DatasetError> {
+    let teacher = match kind {
+        PolicyKind::Baseline => false,
+        PolicyKind::Teacher => true,
+        PolicyKind::Student => {
+            return Err(DatasetError::Invalid(
+                "students are made by `haptic-twin distill`, not `train`".into(),
+            ));
+        }
+    };
+    let resuming = opts.resume && CheckpointPaths::of(out).config.is_file();
+    let mut trainer = if resuming {
+        Trainer::resume(out).map_err(perr)?
+    } else if teacher {
+        let base = baseline.ok_or_else(|| {
+            DatasetError::Invalid(
+                "--kind teacher needs --baseline B.safetensors: SA-RWFM starts from and is anchored to the baseline's weights (θ0)".into(),
+            )
+        })?;
+        let (bm, bp, _) = load_model(base).map_err(perr)?;
+        let (tm, tp, reference) = teacher_from_baseline(&bm, &bp, opts.seed).map_err(perr)?;
+        let mut t = Trainer::new(tm, tp, train_config(opts)).map_err(perr)?;
+        t.set_anchor(Some(reference)).map_err(perr)?;
+        t
+    } else {
+        let mut cfg = haptic_policy::ModelConfig::so101(kind, obs_mode);
+        let probe = read_train_set(
+            datasets,
+            &cfg,
+            ReadOptions {
+                tactile: false,
+                rewards: false,
+                stride: opts.stride,
+            },
+        )?;
+        probe.fit_normalization(&mut cfg)?;
+        let params = ParamStore::new(opts.seed);
+        let model = FlowModel::new(&cfg, params.var_builder(&Device::Cpu)).map_err(perr)?;
+        Trainer::new(model, params, train_config(opts)).map_err(perr)?
+    };
+    let cfg = trainer.model().config().clone();
+    let set = read_train_set(
+        datasets,
+        &cfg,
+        ReadOptions {
+            tactile: teacher,
+            rewards: teacher,
+            stride: opts.stride,
+        },
+    )?;
+    if set.samples.is_empty() {
+        return Err(DatasetError::Invalid("the datasets hold no frames".into()));
+    }
+    let (train_idx, val_idx) = set.split_validation(5);
+    let train_set = TrainSet {
+        episodes: set.episodes.clone(),
+        samples: train_idx,
+    };
+    let val = validation(&val_idx, 64);
+    let val_batch = if val.is_empty() {
+        None
+    } else {
+        Some(batch_of(&set, &cfg, &val)?)
+    };
+    let csv_path = loss_csv_path(out);
+    let mut csv = if resuming {
+        LossCsv::resume(&csv_path, trainer.step()).map_err(perr)?
+    } else {
+        CheckpointPaths::of(out).create_dir().map_err(perr)?;
+        LossCsv::create(&csv_path).map_err(perr)?
+    };
+    while trainer.step() < opts.steps {
+        let mut rng = step_rng(opts.seed, trainer.step());
+        let idx = train_set.draw(&mut rng, opts.batch);
+        let b = batch_of(&set, &cfg, &idx)?;
+        let stats = if teacher {
+            trainer.rwfm_step(&b, &set.scores(&idx)?).map_err(perr)?.0
+        } else {
+            trainer.train_step(&b, None).map_err(perr)?
+        };
+        let val_loss = match &val_batch {
+            Some(vb) if stats.step % opts.val_every.max(1) == 0 || stats.step == opts.steps => {
+                Some(trainer.eval_loss(vb, opts.seed).map_err(perr)?)
+            }
+            _ => None,
+        };
+        csv.write(&stats, val_loss).map_err(perr)?;
+        on_step(&stats, val_loss);
+        if stats.step % opts.save_every.max(1) == 0 || stats.step == opts.steps {
+            trainer.save(out).map_err(perr)?;
+        }
+    }
+    if trainer.step() == 0 || resuming && trainer.step() >= opts.steps {
+        trainer.save(out).map_err(perr)?;
+    }
+    Ok(trainer)
+}
+
+fn train_config(opts: &TrainOptions) -> TrainConfig {
+    let mut c = TrainConfig {
+        seed: opts.seed,
+        ..TrainConfig::default()
+    };
+    c.optimizer.lr = opts.lr;
+    c
+}
+
+/// What distillation reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DistillReport {
+    /// Samples with Stage 1 targets, and whether they came from the cache.
+    pub samples: usize,
+    pub targets_cached: bool,
+    pub targets_path: PathBuf,
+    /// Stage 2: tensors copied, sliced (W_S = W_T[:, :6]) and skipped (tactile encoder).
+    pub copied: usize,
+    pub sliced: Vec<String>,
+    pub skipped: usize,
+    /// Validation (held-out episodes): flow-matching loss against the demonstrations
+    /// (α_d = 0), and the mean squared error of the student's sampled chunks against
+    /// the teacher's (raw units: degrees², gripper units²), before and after Stage 3.
+    pub val_fm_loss: f32,
+    pub val_mse_vs_teacher_before: f64,
+    pub val_mse_vs_teacher_after: f64,
+}
+
+/// Tactile distillation (§III-B): Stage 1 teacher targets for every sample (cached
+/// beside `out`), Stage 2 student initialisation, Stage 3 blended-target training.
+pub fn distill(
+    teacher_path: &Path,
+    datasets: &[Dataset],
+    out: &Path,
+    alpha_d: f64,
+    opts: &TrainOptions,
+    on_stage: &mut dyn FnMut(&str),
+    on_step: &mut dyn FnMut(&StepStats, Option<f32>),
+) -> Result<(Trainer, DistillReport), DatasetError> {
+    let (tm, tp, _) = load_model(teacher_path).map_err(perr)?;
+    if tm.config().kind != PolicyKind::Teacher {
+        return Err(DatasetError::Invalid(format!(
+            "{}: a {:?} model; distill needs an SA-RWFM teacher (`train --kind teacher`)",
+            teacher_path.display(),
+            tm.config().kind
+        )));
+    }
+    let cfg = tm.config().clone();
+    let set = read_train_set(
+        datasets,
+        &cfg,
+        ReadOptions {
+            tactile: true,
+            rewards: false,
+            stride: opts.stride,
+        },
+    )?;
+    let n = set.samples.len();
+    if n == 0 {
+        return Err(DatasetError::Invalid("the datasets hold no frames".into()));
+    }
+    // Stage 1: teacher targets for every sample, cached
+    let targets_path = CheckpointPaths::of(out)
+        .config
+        .with_extension("targets.safetensors");
+    let cached = TeacherTargets::load(&targets_path, cfg.chunk_len, cfg.action_dim)
+        .ok()
+        .filter(|t| t.len() == n);
+    let targets_cached = cached.is_some();
+    let targets = match cached {
+        Some(t) => t,
+        None => {
+            on_stage(&format!("stage 1: teacher targets for {n} samples"));
+            let mut rng = SeededRng::for_stream(opts.seed, "teacher-targets");
+            let mut parts = vec![];
+            for (c, chunk) in set.samples.chunks(256).enumerate() {
+                let b = batch_of(&set, &cfg, chunk)?;
+                let t = teacher_targets(&tm, &b.obs, &mut rng).map_err(perr)?;
+                let ids: Vec<u32> = (c * 256..c * 256 + chunk.len()).map(|i| i as u32).collect();
+                parts.push((ids, t));
+            }
+            let t = TeacherTargets::from_batches(&parts).map_err(perr)?;
+            CheckpointPaths::of(out).create_dir().map_err(perr)?;
+            t.save(&targets_path).map_err(perr)?;
+            t
+        }
+    };
+    // Stage 2: the student from the teacher
+    on_stage("stage 2: student initialised from the teacher");
+    let (sm, sp, init) = student_from_teacher(&tm, &tp).map_err(perr)?;
+    let scfg = sm.config().clone();
+    let mut trainer = Trainer::new(sm, sp, train_config(opts)).map_err(perr)?;
+    // validation: every 5th episode's samples, by position in the sample list
+    let val_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
+    let train_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 != 4).collect();
+    let val_pos: Vec<usize> = {
+        let step = (val_pos.len() / 64).max(1);
+        val_pos.iter().step_by(step).take(64).copied().collect()
+    };
+    let pick =
+        |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
+    let val_batch = if val_pos.is_empty() {
+        None
+    } else {
+        Some(batch_of(&set, &scfg, &pick(&val_pos))?)
+    };
+    let val_targets = if val_pos.is_empty() {
+        None
+    } else {
+        Some(
+            targets
+                .select(&val_pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
+                .map_err(perr)?,
+        )
+    };
+    let mse = |trainer: &Trainer| -> Result<f64, DatasetError> {
+        let (Some(vb), Some(vt)) = (&val_batch, &val_targets) else {
+            return Ok(f64::NAN);
+        };
+        let mut rng = SeededRng::for_stream(opts.seed, "validation-noise");
+        let noise = candle_core::Tensor::from_vec(
+            rng.normal_vec(vb.len() * scfg.chunk_values()),
+            (vb.len(), scfg.chunk_values()),
+            &Device::Cpu,
+        )
+        .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+        let pred = trainer
+            .model()
+            .sample(&vb.obs, &noise, scfg.euler_steps)
+            .map_err(perr)?;
+        let d = (pred.reshape(vt.dims()).and_then(|p| p - vt))
+            .and_then(|d| d.sqr())
+            .and_then(|d| d.mean_all())
+            .and_then(|d| d.to_scalar::<f32>())
+            .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+        Ok(d as f64)
+    };
+    let before = mse(&trainer)?;
+    on_stage(&format!(
+        "stage 3: {} steps on blended targets (alpha_d = {alpha_d})",
+        opts.steps
+    ));
+    let csv_path = loss_csv_path(out);
+    let mut csv = LossCsv::create(&csv_path).map_err(perr)?;
+    let pos_set = TrainSet {
+        episodes: vec![],
+        samples: train_pos.iter().map(|&p| (p, 0)).collect(),
+    };
+    while trainer.step() < opts.steps {
+        let mut rng = step_rng(opts.seed, trainer.step());
+        let pos: Vec<usize> = pos_set
+            .draw(&mut rng, opts.batch)
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect();
+        let b = batch_of(&set, &scfg, &pick(&pos))?;
+        let ta = targets
+            .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
+            .map_err(perr)?;
+        let stats = trainer.distill_step(&b, &ta, alpha_d).map_err(perr)?;
+        let val_loss = match &val_batch {
+            Some(vb) if stats.step % opts.val_every.max(1) == 0 || stats.step == opts.steps => {
+                Some(trainer.eval_loss(vb, opts.seed).map_err(perr)?)
+            }
+            _ => None,
+        };
+        csv.write(&stats, val_loss).map_err(perr)?;
+        on_step(&stats, val_loss);
+        if stats.step % opts.save_every.max(1) == 0 {
+            trainer.save(out).map_err(perr)?;
+        }
+    }
+    trainer.save(out).map_err(perr)?;
+    let val_fm_loss = match &val_batch {
+        Some(vb) => trainer.eval_loss(vb, opts.seed).map_err(perr)?,
+        None => f32::NAN,
+    };
+    let after = mse(&trainer)?;
+    Ok((
+        trainer,
+        DistillReport {
+            samples: n,
+            targets_cached,
+            targets_path,
+            copied: init.copied.len(),
+            sliced: init.sliced,
+            skipped: init.skipped.len(),
+            val_fm_loss,
+            val_mse_vs_teacher_before: before,
+            val_mse_vs_teacher_after: after,
+        },
+    ))
+}

@@ -1,0 +1,205 @@
+//! `train` and `distill`: the paper's policies on our datasets (CPU, candle).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use haptic_eval::dataset::Dataset;
+use haptic_eval::training::{self, TrainOptions};
+use haptic_policy::{ObsMode, PolicyKind, StepStats};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Options shared by `train` and `distill`.
+#[derive(Args, Clone)]
+pub struct LoopArgs {
+    /// LeRobot v3 datasets to train on (one or more).
+    #[arg(long, num_args = 1.., required = true)]
+    pub dataset: Vec<PathBuf>,
+    /// Checkpoint to write: NAME.safetensors (NAME.json and the loss curve
+    /// NAME.loss.csv go beside it) or a folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Optimizer steps.
+    #[arg(long, default_value_t = 2000)]
+    pub steps: u64,
+    #[arg(long, default_value_t = 64)]
+    pub batch: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Use every N-th frame as a sample.
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// Save every N steps.
+    #[arg(long, default_value_t = 500)]
+    pub save_every: u64,
+}
+
+/// `haptic-twin train`.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// baseline (plain flow matching, no tactile input) or teacher (SA-RWFM).
+    #[arg(long)]
+    pub kind: String,
+    /// Observation encoder: state (joints + object pose) or images (small CNN).
+    #[arg(long, default_value = "state")]
+    pub obs: String,
+    /// The baseline checkpoint a teacher starts from and is anchored to (θ0).
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
+    /// Continue the run saved at --out.
+    #[arg(long)]
+    pub resume: bool,
+    #[command(flatten)]
+    pub common: LoopArgs,
+}
+
+/// `haptic-twin distill`.
+#[derive(Args)]
+pub struct DistillArgs {
+    /// The SA-RWFM teacher checkpoint.
+    #[arg(long)]
+    pub teacher: PathBuf,
+    /// Stage 3 blend: targets (1 − α_d)·demo + α_d·teacher.
+    #[arg(long, default_value_t = 0.5)]
+    pub alpha_d: f64,
+    #[command(flatten)]
+    pub common: LoopArgs,
+}
+
+fn options(a: &LoopArgs, resume: bool) -> TrainOptions {
+    TrainOptions {
+        steps: a.steps,
+        batch: a.batch,
+        seed: a.seed,
+        lr: a.lr,
+        stride: a.stride,
+        save_every: a.save_every,
+        resume,
+        ..TrainOptions::default()
+    }
+}
+
+fn open_all(paths: &[PathBuf]) -> Result<Vec<Dataset>> {
+    paths
+        .iter()
+        .map(|p| Dataset::open(p).with_context(|| format!("opening dataset {}", p.display())))
+        .collect()
+}
+
+fn bar(steps: u64) -> Result<ProgressBar> {
+    let pb = ProgressBar::new(steps);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .progress_chars("=> "),
+    );
+    Ok(pb)
+}
+
+fn on_step(pb: &ProgressBar) -> impl FnMut(&StepStats, Option<f32>) + '_ {
+    let mut last_val = None;
+    move |s, v| {
+        if v.is_some() {
+            last_val = v;
+        }
+        pb.set_position(s.step);
+        pb.set_message(format!(
+            "loss {:.4}{}",
+            s.loss_total,
+            last_val.map_or(String::new(), |v| format!("  val {v:.4}"))
+        ));
+    }
+}
+
+pub fn run_train(a: &TrainArgs) -> Result<()> {
+    let kind = match a.kind.as_str() {
+        "baseline" => PolicyKind::Baseline,
+        "teacher" => PolicyKind::Teacher,
+        other => {
+            bail!("--kind `{other}`: allowed baseline, teacher (students come from `distill`)")
+        }
+    };
+    let obs = match a.obs.as_str() {
+        "state" => ObsMode::State,
+        "images" => ObsMode::Images,
+        other => bail!("--obs `{other}`: allowed state, images"),
+    };
+    let datasets = open_all(&a.common.dataset)?;
+    let pb = bar(a.common.steps)?;
+    let t0 = Instant::now();
+    let trainer = training::train(
+        kind,
+        obs,
+        &datasets,
+        a.baseline.as_deref(),
+        &a.common.out,
+        &options(&a.common, a.resume),
+        &mut on_step(&pb),
+    )
+    .with_context(|| format!("training {}", a.common.out.display()))?;
+    pb.finish_and_clear();
+    say!(
+        "{}: {} {:?} model, {} steps in {:.1} s; loss curve {}",
+        a.common.out.display(),
+        a.kind,
+        obs,
+        trainer.step(),
+        t0.elapsed().as_secs_f64(),
+        training::loss_csv_path(&a.common.out).display()
+    );
+    Ok(())
+}
+
+pub fn run_distill(a: &DistillArgs) -> Result<()> {
+    if !(0.0..=1.0).contains(&a.alpha_d) {
+        bail!("--alpha-d {}: must be in 0..1", a.alpha_d);
+    }
+    let datasets = open_all(&a.common.dataset)?;
+    let pb = bar(a.common.steps)?;
+    let t0 = Instant::now();
+    let (trainer, report) = training::distill(
+        &a.teacher,
+        &datasets,
+        &a.common.out,
+        a.alpha_d,
+        &options(&a.common, false),
+        &mut |stage| pb.println(stage),
+        &mut on_step(&pb),
+    )
+    .with_context(|| {
+        format!(
+            "distilling {} into {}",
+            a.teacher.display(),
+            a.common.out.display()
+        )
+    })?;
+    pb.finish_and_clear();
+    say!(
+        "{}: student, {} steps in {:.1} s; {} samples (teacher targets {} {}); copied {} tensors, sliced {:?}, skipped {} (tactile encoder)",
+        a.common.out.display(),
+        trainer.step(),
+        t0.elapsed().as_secs_f64(),
+        report.samples,
+        if report.targets_cached {
+            "read from"
+        } else {
+            "written to"
+        },
+        report.targets_path.display(),
+        report.copied,
+        report.sliced,
+        report.skipped
+    );
+    say!(
+        "validation (held-out episodes): flow-matching loss vs demonstrations (alpha_d = 0) {:.4}; student vs teacher chunks MSE {:.3} before Stage 3, {:.3} after",
+        report.val_fm_loss,
+        report.val_mse_vs_teacher_before,
+        report.val_mse_vs_teacher_after
+    );
+    Ok(())
+}
