@@ -205,11 +205,28 @@ pub fn run_generate(a: &GenerateArgs) -> Result<()> {
         made as f64 / secs.max(1e-9)
     );
     if made > 0 {
+        let st = &times.stages;
+        let total = times.simulate_s + times.encode_s + times.write_s;
+        let pct = |v: f64| 100.0 * v / total.max(1e-9);
         say!(
-            "time per stage, summed over jobs: simulate {:.1} s, encode {:.1} s, write {:.1} s",
-            times.simulate_s,
+            "time by stage, summed over jobs: physics {:.1} s ({:.0}%), tactile {:.1} s ({:.0}%), damage {:.1} s ({:.0}%), rendering {:.1} s ({:.0}%), expert control {:.1} s ({:.0}%), encoding {:.1} s ({:.0}%), writing {:.1} s ({:.0}%)",
+            st.physics_s,
+            pct(st.physics_s),
+            st.tactile_s,
+            pct(st.tactile_s),
+            st.damage_s,
+            pct(st.damage_s),
+            st.render_s,
+            pct(st.render_s),
+            (times.simulate_s - st.physics_s - st.tactile_s - st.damage_s - st.render_s).max(0.0),
+            pct(
+                (times.simulate_s - st.physics_s - st.tactile_s - st.damage_s - st.render_s)
+                    .max(0.0)
+            ),
             times.encode_s,
-            times.write_s
+            pct(times.encode_s),
+            times.write_s,
+            pct(times.write_s)
         );
     }
     Ok(())
@@ -323,4 +340,70 @@ fn print_summary(ds: &Dataset, out: &RewardOutput) {
             t.mean_weight
         );
     }
+}
+
+/// `haptic-twin dataset bench`: jar episodes per second without cameras at 1 and 2
+/// jobs (their ratio), and with the three cameras at 128x128, with each run's split
+/// of time by stage. Measured in one run, into temporary folders.
+pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
+    let base = std::env::temp_dir().join(format!("haptic-twin-dsbench-{}", std::process::id()));
+    let mut rows = vec![];
+    for (label, jobs, cams) in [
+        ("no cameras, 1 job", 1, "none"),
+        ("no cameras, 2 jobs", 2, "none"),
+        ("3 cameras 128x128, 2 jobs", 2, "top,wrist_left,wrist_right"),
+    ] {
+        let out = base.join(label.replace([' ', ','], "_"));
+        let _ = std::fs::remove_dir_all(&out);
+        let spec = GenerateSpec {
+            scenarios: vec![ScenarioCounts {
+                scenario: "jar".into(),
+                success: episodes,
+                faulty: 0,
+            }],
+            seed: 0,
+            cameras: parse_cameras(cams)?,
+            width: 128,
+            height: 128,
+            shard: None,
+        };
+        let t0 = Instant::now();
+        let times = generate::generate(&spec, &out, jobs, &AtomicBool::new(false), &mut |_, _| {})?;
+        let secs = t0.elapsed().as_secs_f64();
+        let _ = std::fs::remove_dir_all(&out);
+        rows.push((label, episodes as f64 / secs, times));
+    }
+    let _ = std::fs::remove_dir_all(&base);
+    let ratio = rows[1].1 / rows[0].1;
+    if json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|(l, eps, t)| serde_json::json!({"run": l, "episodes_per_s": eps, "times": t}))
+            .collect();
+        say!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({"runs": v, "jobs2_over_jobs1": ratio})
+            )?
+        );
+        return Ok(());
+    }
+    say!("jar episodes, {episodes} per run");
+    for (label, eps, t) in &rows {
+        let total = t.simulate_s + t.encode_s + t.write_s;
+        let pct = |v: f64| 100.0 * v / total.max(1e-9);
+        let st = &t.stages;
+        say!(
+            "{label:<28} {eps:6.2} episodes/s   physics {:.0}%  tactile {:.0}%  damage {:.0}%  rendering {:.0}%  expert {:.0}%  encoding {:.0}%  writing {:.0}%",
+            pct(st.physics_s),
+            pct(st.tactile_s),
+            pct(st.damage_s),
+            pct(st.render_s),
+            pct((t.simulate_s - st.physics_s - st.tactile_s - st.damage_s - st.render_s).max(0.0)),
+            pct(t.encode_s),
+            pct(t.write_s)
+        );
+    }
+    say!("2 jobs / 1 job: {ratio:.2}x");
+    Ok(())
 }

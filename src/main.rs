@@ -130,6 +130,14 @@ enum DatasetAction {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Generation throughput: jar episodes/s at 1 and 2 jobs, and with cameras.
+    Bench {
+        /// Episodes per run.
+        #[arg(long, default_value_t = 6)]
+        episodes: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -238,6 +246,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Dataset {
             action: DatasetAction::Merge { shards, out },
         } => cmd_dataset::run_merge(&shards, &out)?,
+        Command::Dataset {
+            action: DatasetAction::Bench { episodes, json },
+        } => cmd_dataset::run_bench(episodes, json)?,
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
         Command::Train(a) => cmd_train::run_train(&a)?,
         Command::Distill(a) => cmd_train::run_distill(&a)?,

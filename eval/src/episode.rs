@@ -83,6 +83,21 @@ pub struct EpisodeRecord {
     pub cameras: Vec<String>,
     pub frames: Vec<FrameRecord>,
     pub events: Vec<EpisodeEvent>,
+    /// Where the episode's wall time went.
+    pub timing: StageTiming,
+}
+
+/// Wall time of an episode by stage (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTiming {
+    /// MuJoCo steps (and everything of a tick not listed below).
+    pub physics_s: f64,
+    /// Tactile sensing (taxel depths, spreading, transducer).
+    pub tactile_s: f64,
+    /// Damage models.
+    pub damage_s: f64,
+    /// Camera rendering.
+    pub render_s: f64,
 }
 
 impl EpisodeRecord {
@@ -181,6 +196,10 @@ pub struct Episode {
     ticks: usize,
     trace: DamageTrace,
     recorder: Option<Recorder>,
+    /// Stage wall times (damage and rendering; physics and tactile at take).
+    timing: StageTiming,
+    /// Wall time inside the physics + sensing loop.
+    step_s: f64,
     /// Integrity of the task object at the last tick (to log changes as events).
     last_integrity: Integrity,
 }
@@ -244,6 +263,8 @@ impl Episode {
             ticks: 0,
             trace: vec![],
             recorder: None,
+            timing: StageTiming::default(),
+            step_s: 0.0,
             last_integrity: Integrity::Intact,
         })
     }
@@ -279,7 +300,11 @@ impl Episode {
 
     /// The recording so far (empty when [`Episode::record`] was not called).
     pub fn take_record(&mut self) -> EpisodeRecord {
-        self.recorder.take().map(|r| r.record).unwrap_or_default()
+        let mut rec = self.recorder.take().map(|r| r.record).unwrap_or_default();
+        rec.timing = self.timing;
+        rec.timing.tactile_s = self.tactile.sensing_seconds();
+        rec.timing.physics_s = (self.step_s - rec.timing.tactile_s).max(0.0);
+        rec
     }
 
     /// Notes an event at the current tick in the recording (no-op when not recording).
@@ -384,9 +409,11 @@ impl Episode {
         rec.pending.clear();
         let mut images = vec![];
         if let Some(rig) = &mut rec.rig {
+            let t0 = std::time::Instant::now();
             for c in &rec.opts.cameras {
                 images.push(rig.render(&mut self.twin, c)?);
             }
+            self.timing.render_s += t0.elapsed().as_secs_f64();
         }
         let body_poses = if rec.opts.body_poses {
             let d = self.twin.data();
@@ -490,7 +517,11 @@ impl Episode {
             }
         }
         for _ in 0..self.substeps {
-            for f in self.tactile.step(&mut self.twin) {
+            let t0 = std::time::Instant::now();
+            let frames = self.tactile.step(&mut self.twin);
+            let t1 = std::time::Instant::now();
+            self.step_s += (t1 - t0).as_secs_f64();
+            for f in frames {
                 self.peak_force_n = self
                     .peak_force_n
                     .max(f.normal_force[0].max(f.normal_force[1]));
@@ -502,6 +533,7 @@ impl Episode {
             for (_, d) in &mut self.damage {
                 d.update(&mut self.twin);
             }
+            self.timing.damage_s += t1.elapsed().as_secs_f64();
         }
         self.twin.check_stable()?;
         for q in self.twin.data().qpos() {

@@ -621,6 +621,8 @@ pub struct TactileArray {
     /// Frames whose depths came from MuJoCo's native sensor (a non-primitive body
     /// touched a pad).
     native_reads: u64,
+    /// Wall time spent sensing (not stepping), s.
+    sensing_s: f64,
 }
 
 impl TactileArray {
@@ -668,6 +670,7 @@ impl TactileArray {
             cfg,
             kernel,
             native_reads: 0,
+            sensing_s: 0.0,
         })
     }
 
@@ -682,22 +685,30 @@ impl TactileArray {
     pub fn step(&mut self, twin: &mut Twin) -> Vec<TactileFrame> {
         twin.step();
         let due = self.clock.due(twin.time());
-        if !due.is_empty() && self.needs_native(twin) {
+        if due.is_empty() {
+            return vec![];
+        }
+        let t0 = std::time::Instant::now();
+        if self.needs_native(twin) {
             twin.forward_sensing();
         }
-        match due.len() {
-            0 => vec![],
-            _ => {
-                // one measurement of the state, held for every sample time reached
-                let frame = self.measure_at(twin, due[0]);
-                due.iter()
-                    .map(|t| TactileFrame {
-                        t: *t,
-                        ..frame.clone()
-                    })
-                    .collect()
-            }
-        }
+        // one measurement of the state, held for every sample time reached
+        let frame = self.measure_at(twin, due[0]);
+        let frames = due
+            .iter()
+            .map(|t| TactileFrame {
+                t: *t,
+                ..frame.clone()
+            })
+            .collect();
+        self.sensing_s += t0.elapsed().as_secs_f64();
+        frames
+    }
+
+    /// Wall time spent sensing inside [`TactileArray::step`] so far (s): the physics
+    /// steps are not counted.
+    pub fn sensing_seconds(&self) -> f64 {
+        self.sensing_s
     }
 
     /// Taxel depths (m) of pad `pad` against every geom touching it, from our own

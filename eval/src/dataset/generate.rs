@@ -157,8 +157,10 @@ pub struct Progress {
 /// Time spent per stage, summed over workers (s).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct StageTimes {
-    /// Running episodes (physics, tactile, damage, rendering).
+    /// Running episodes (physics, tactile, damage, rendering, the expert's control).
     pub simulate_s: f64,
+    /// Of which: MuJoCo stepping, tactile sensing, damage, rendering.
+    pub stages: crate::episode::StageTiming,
     /// Encoding frames (PNG, arrow).
     pub encode_s: f64,
     /// Committing (parquet, metadata).
@@ -209,7 +211,7 @@ pub fn generate(
     }
     let todo = &plan[resumed..];
     let next = AtomicUsize::new(0);
-    let (tx, rx) = mpsc::channel::<(usize, Result<(EncodedEpisode, f64, f64), DatasetError>)>();
+    let (tx, rx) = mpsc::channel::<(usize, Result<Ran, DatasetError>)>();
     let opts = RecordOptions {
         cameras: spec.cameras.clone(),
         width: spec.width,
@@ -246,7 +248,7 @@ pub fn generate(
             });
         });
         // commit in plan order
-        let mut pending: BTreeMap<usize, (EncodedEpisode, f64, f64)> = BTreeMap::new();
+        let mut pending: BTreeMap<usize, Ran> = BTreeMap::new();
         let mut want = 0;
         for (k, r) in rx.iter() {
             match r {
@@ -265,7 +267,7 @@ pub fn generate(
                 }
             }
             while !stop.load(Ordering::Relaxed)
-                && let Some((enc, sim, encode)) = pending.remove(&want)
+                && let Some((enc, sim, encode, stages)) = pending.remove(&want)
             {
                 let t0 = std::time::Instant::now();
                 let progress = Progress {
@@ -282,6 +284,10 @@ pub fn generate(
                     break;
                 }
                 times.simulate_s += sim;
+                times.stages.physics_s += stages.physics_s;
+                times.stages.tactile_s += stages.tactile_s;
+                times.stages.damage_s += stages.damage_s;
+                times.stages.render_s += stages.render_s;
                 times.encode_s += encode;
                 times.write_s += t0.elapsed().as_secs_f64();
                 on_commit(&progress, &enc);
@@ -298,11 +304,14 @@ pub fn generate(
     result.map(|_| times)
 }
 
+/// A finished episode: encoded, with its simulate and encode times and stage split.
+type Ran = (EncodedEpisode, f64, f64, crate::episode::StageTiming);
+
 fn run_one(
     item: &PlannedEpisode,
     scenario: &Scenario,
     opts: &RecordOptions,
-) -> Result<(EncodedEpisode, f64, f64), DatasetError> {
+) -> Result<Ran, DatasetError> {
     let fault: Fault = item
         .fault
         .parse()
@@ -317,7 +326,12 @@ fn run_one(
         fault: item.fault.clone(),
     };
     let enc = encode_episode(&record, &outcome, &scenario.instruction, origin)?;
-    Ok((enc, (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64()))
+    Ok((
+        enc,
+        (t1 - t0).as_secs_f64(),
+        t1.elapsed().as_secs_f64(),
+        record.timing,
+    ))
 }
 
 /// A writer for `out`: a new dataset, or the one a previous run of the same plan
