@@ -407,3 +407,59 @@ pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
     say!("2 jobs / 1 job: {ratio:.2}x");
     Ok(())
 }
+
+/// `haptic-twin dataset info`: totals, features and episodes of any LeRobot v3 dataset.
+pub fn run_info(root: &Path, json: bool) -> Result<()> {
+    let ds = Dataset::open(root)?;
+    let info = ds.info();
+    if json {
+        let eps: Vec<_> = ds
+            .episodes()
+            .iter()
+            .map(|m| {
+                serde_json::json!({
+                    "episode_index": m.episode_index,
+                    "length": m.length,
+                    "tasks": m.tasks,
+                    "outcome": m.outcome.as_ref().map(|o| serde_json::json!({
+                        "scenario": o.scenario, "seed": o.seed, "fault": o.fault,
+                        "success": o.success, "drop": o.drop, "slip": o.slip,
+                        "damage": o.damage, "reason": o.reason,
+                    })),
+                })
+            })
+            .collect();
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "info": info, "tasks": ds.tasks(), "episodes": eps
+            }))?
+        );
+        return Ok(());
+    }
+    say!(
+        "{}: LeRobot {} dataset, {} episodes, {} frames at {} fps, robot {}",
+        root.display(),
+        info.codebase_version,
+        info.total_episodes,
+        info.total_frames,
+        info.fps,
+        info.robot_type.as_deref().unwrap_or("?")
+    );
+    for (k, f) in &info.features {
+        say!("  {k:<36} {:<8} {:?}", f.dtype, f.shape);
+    }
+    for (i, t) in ds.tasks().iter().enumerate() {
+        say!("  task {i}: {t}");
+    }
+    let with_outcome = ds.episodes().iter().filter(|m| m.outcome.is_some()).count();
+    if with_outcome > 0 {
+        let ok = ds
+            .episodes()
+            .iter()
+            .filter(|m| m.outcome.as_ref().is_some_and(|o| o.success))
+            .count();
+        say!("  outcomes: {ok} of {with_outcome} episodes succeeded");
+    }
+    Ok(())
+}

@@ -130,6 +130,12 @@ enum DatasetAction {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Totals, features, tasks and outcomes of a LeRobot v3 dataset (ours or not).
+    Info {
+        dataset: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Generation throughput: jar episodes/s at 1 and 2 jobs, and with cameras.
     Bench {
         /// Episodes per run.
@@ -246,6 +252,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Dataset {
             action: DatasetAction::Merge { shards, out },
         } => cmd_dataset::run_merge(&shards, &out)?,
+        Command::Dataset {
+            action: DatasetAction::Info { dataset, json },
+        } => cmd_dataset::run_info(&dataset, json)?,
         Command::Dataset {
             action: DatasetAction::Bench { episodes, json },
         } => cmd_dataset::run_bench(episodes, json)?,

@@ -209,3 +209,49 @@ fn bad_generate_and_reward_arguments_name_what_is_wrong() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn other_peoples_lerobot_datasets_read_and_get_named_errors() {
+    let Some(py) = python() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI needs .venv/bin/python (scripts/setup-python.sh)");
+        }
+        eprintln!("SKIP (foreign dataset): no Python with pyarrow and pandas");
+        return;
+    };
+    let out = scratch("foreign");
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/write_foreign_lerobot.py");
+    let o = Command::new(py).arg(script).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ds = haptic_eval::dataset::Dataset::open(&out).unwrap();
+    assert_eq!(ds.tasks(), ["Pick up the cube.".to_string()]);
+    assert_eq!(ds.episodes().len(), 2);
+    assert!(ds.episodes()[0].outcome.is_none());
+    // episode 1 shares the data file with episode 0: only its own rows come back
+    let ep = ds.episode(1, None).unwrap();
+    assert_eq!(ep.len(), 4);
+    let state = ep.rows_f32("observation.state", 6).unwrap();
+    assert_eq!(state[0], [3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+    assert_eq!(ep.numbers("index").unwrap(), &[3.0, 4.0, 5.0, 6.0]);
+    // commands that need tactile columns say which one, and where
+    let r = bin()
+        .args(["reward", "--dataset"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("observation.tactile") && err.contains(&out.display().to_string()),
+        "{err}"
+    );
+    let info = bin().args(["dataset", "info"]).arg(&out).output().unwrap();
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    assert!(String::from_utf8_lossy(&info.stdout).contains("2 episodes, 7 frames"));
+    std::fs::remove_dir_all(&out).ok();
+}
