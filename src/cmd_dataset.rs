@@ -159,7 +159,7 @@ pub fn run_generate(a: &GenerateArgs) -> Result<()> {
     let mut first = true;
     let mut successes = 0usize;
     let mut made = 0usize;
-    let times = generate::generate(&spec, &a.out, jobs, &stop, &mut |p, _| {
+    let times = generate::generate(&spec, &a.out, jobs, &stop, 0, &mut |p, _, _| {
         if first {
             first = false;
             if p.resumed > 0 {
@@ -368,7 +368,14 @@ pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
             shard: None,
         };
         let t0 = Instant::now();
-        let times = generate::generate(&spec, &out, jobs, &AtomicBool::new(false), &mut |_, _| {})?;
+        let times = generate::generate(
+            &spec,
+            &out,
+            jobs,
+            &AtomicBool::new(false),
+            0,
+            &mut |_, _, _| {},
+        )?;
         let secs = t0.elapsed().as_secs_f64();
         let _ = std::fs::remove_dir_all(&out);
         rows.push((label, episodes as f64 / secs, times));

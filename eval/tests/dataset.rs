@@ -31,7 +31,7 @@ fn spec(scenario: &str, success: usize, faulty: usize, seed: u64) -> GenerateSpe
 
 fn run(spec: &GenerateSpec, out: &Path, jobs: usize) {
     let stop = AtomicBool::new(false);
-    generate::generate(spec, out, jobs, &stop, &mut |_, _| {}).unwrap();
+    generate::generate(spec, out, jobs, &stop, 0, &mut |_, _, _| {}).unwrap();
 }
 
 /// Every data file of a dataset, by relative path, with its bytes.
@@ -140,7 +140,7 @@ fn same_seed_same_bytes_any_jobs_and_interrupted_runs_resume() {
     // b: stopped after two committed episodes, then resumed on two jobs
     let stop = AtomicBool::new(false);
     let mut n = 0;
-    generate::generate(&s, &b, 1, &stop, &mut |_, _| {
+    generate::generate(&s, &b, 1, &stop, 0, &mut |_, _, _| {
         n += 1;
         if n == 2 {
             stop.store(true, Ordering::Relaxed);
@@ -162,9 +162,16 @@ fn same_seed_same_bytes_any_jobs_and_interrupted_runs_resume() {
         std::fs::read(b.join("meta/stats.json")).unwrap()
     );
     // a different plan in the same folder is refused, and nothing is lost
-    let e = generate::generate(&spec("waffles", 3, 2, 11), &b, 1, &stop, &mut |_, _| {})
-        .unwrap_err()
-        .to_string();
+    let e = generate::generate(
+        &spec("waffles", 3, 2, 11),
+        &b,
+        1,
+        &stop,
+        0,
+        &mut |_, _, _| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("other arguments"), "{e}");
     assert_eq!(Dataset::open(&b).unwrap().episodes().len(), 4);
     std::fs::remove_dir_all(&a).ok();

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::encode::{EncodedEpisode, EpisodeOrigin, encode_episode, features};
 use super::writer::DatasetWriter;
 use super::{DatasetError, write_atomic};
-use crate::episode::RecordOptions;
+use crate::episode::{EpisodeRecord, RecordOptions};
 use crate::expert::{Fault, run_expert_recorded};
 use crate::scenario::Scenario;
 
@@ -168,14 +168,16 @@ pub struct StageTimes {
 }
 
 /// Generates (or resumes) the dataset at `out`. `on_commit` is called after each
-/// committed episode; setting `stop` ends the run cleanly: nothing more is committed,
+/// committed episode, with the episode's full recording (every body's pose at every
+/// tick, for 3D replays) for the first `keep_records` episodes of the plan; setting `stop` ends the run cleanly: nothing more is committed,
 /// and the episodes in flight are dropped (a re-run makes them again).
 pub fn generate(
     spec: &GenerateSpec,
     out: &Path,
     jobs: usize,
     stop: &AtomicBool,
-    on_commit: &mut dyn FnMut(&Progress, &EncodedEpisode),
+    keep_records: usize,
+    on_commit: &mut dyn FnMut(&Progress, &EncodedEpisode, Option<&EpisodeRecord>),
 ) -> Result<StageTimes, DatasetError> {
     let plan = spec.plan()?;
     let scenarios: BTreeMap<String, Scenario> = spec
@@ -236,7 +238,8 @@ pub fn generate(
                             }
                             let k = next.fetch_add(1, Ordering::SeqCst);
                             let Some(item) = todo.get(k) else { break };
-                            let r = run_one(item, &scenarios[&item.scenario], opts);
+                            let keep = resumed + k < keep_records;
+                            let r = run_one(item, &scenarios[&item.scenario], opts, keep);
                             let failed = r.is_err();
                             if tx.send((k, r)).is_err() || failed {
                                 break;
@@ -267,7 +270,7 @@ pub fn generate(
                 }
             }
             while !stop.load(Ordering::Relaxed)
-                && let Some((enc, sim, encode, stages)) = pending.remove(&want)
+                && let Some((enc, sim, encode, stages, record)) = pending.remove(&want)
             {
                 let t0 = std::time::Instant::now();
                 let progress = Progress {
@@ -290,7 +293,7 @@ pub fn generate(
                 times.stages.render_s += stages.render_s;
                 times.encode_s += encode;
                 times.write_s += t0.elapsed().as_secs_f64();
-                on_commit(&progress, &enc);
+                on_commit(&progress, &enc, record.as_ref());
                 want += 1;
             }
             if result.is_err() || stop.load(Ordering::Relaxed) {
@@ -305,13 +308,24 @@ pub fn generate(
 }
 
 /// A finished episode: encoded, with its simulate and encode times and stage split.
-type Ran = (EncodedEpisode, f64, f64, crate::episode::StageTiming);
+type Ran = (
+    EncodedEpisode,
+    f64,
+    f64,
+    crate::episode::StageTiming,
+    Option<EpisodeRecord>,
+);
 
 fn run_one(
     item: &PlannedEpisode,
     scenario: &Scenario,
     opts: &RecordOptions,
+    keep: bool,
 ) -> Result<Ran, DatasetError> {
+    let opts = &RecordOptions {
+        body_poses: keep,
+        ..opts.clone()
+    };
     let fault: Fault = item
         .fault
         .parse()
@@ -331,6 +345,7 @@ fn run_one(
         (t1 - t0).as_secs_f64(),
         t1.elapsed().as_secs_f64(),
         record.timing,
+        keep.then_some(record),
     ))
 }
 
