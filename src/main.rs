@@ -17,6 +17,7 @@ macro_rules! say {
 
 mod bench;
 mod cmd_dataset;
+mod cmd_eval;
 mod scenario_arg;
 
 #[derive(Parser)]
@@ -83,6 +84,8 @@ enum Command {
     /// Compute the paper's offline tactile safety reward (§III-A) for a dataset and
     /// write meta/rewards/.
     Reward(cmd_dataset::RewardArgs),
+    /// Score policies in the closed loop on the paper's tasks (tables, chart, gates).
+    Eval(cmd_eval::EvalArgs),
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
@@ -141,7 +144,7 @@ enum SceneAction {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -149,7 +152,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Scene {
             action: SceneAction::Export { scenario, output },
@@ -234,8 +237,9 @@ fn run(cli: Cli) -> Result<()> {
             action: DatasetAction::Merge { shards, out },
         } => cmd_dataset::run_merge(&shards, &out)?,
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
+        Command::Eval(a) => return cmd_eval::run(&a),
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
 
 fn tactile_probe(

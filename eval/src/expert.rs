@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::episode::{Episode, EpisodeRecord, Outcome, RecordOptions};
 use crate::error::{EvalError, Result};
+use crate::grasp::GraspWatch;
 use crate::scenario::{Approach, Scenario};
 
 /// Faults injected into the expert.
@@ -75,10 +76,8 @@ struct Run {
     closing: [f64; 3],
     force_goal: f64,
     fault: Fault,
-    /// Object position relative to the tool when the grasp closed.
-    held_offset: Option<[f64; 3]>,
-    drop: bool,
-    slip: bool,
+    /// Slips and drops of the held object.
+    watch: GraspWatch,
     /// The arm's base position, for side grasps (approach recomputed radially).
     side_base: Option<[f64; 3]>,
 }
@@ -111,28 +110,7 @@ impl Run {
 
     /// While holding: has the object slid or left the grasp?
     fn watch_grasp(&mut self) -> Result<()> {
-        let Some(off) = self.held_offset else {
-            return Ok(());
-        };
-        let tool = self.tool()?;
-        let obj = self.ep.object_pos(&self.ep.scenario.task.object.clone())?;
-        let d = ((obj[0] - tool[0] - off[0]).powi(2)
-            + (obj[1] - tool[1] - off[1]).powi(2)
-            + (obj[2] - tool[2] - off[2]).powi(2))
-        .sqrt();
-        if d > 0.01 && !self.slip {
-            self.slip = true;
-            self.ep.note_event(
-                "slip",
-                format!("object moved {:.1} mm in the grasp", d * 1e3),
-            );
-        }
-        if d > 0.04 && !self.drop {
-            self.drop = true;
-            self.ep
-                .note_event("drop", format!("object {:.1} mm from the grasp", d * 1e3));
-        }
-        Ok(())
+        self.watch.check(&mut self.ep)
     }
 
     /// Regulates the grip towards the force goal (or squeezes, for the fault).
@@ -424,9 +402,7 @@ pub fn run_expert_recorded(
         closing,
         force_goal,
         fault,
-        held_offset: None,
-        drop: false,
-        slip: false,
+        watch: GraspWatch::default(),
         side_base: (exp.approach == Approach::Side).then_some(base),
     };
     let grasp = [obj.pos[0], obj.pos[1], exp.grasp_height_m];
@@ -474,7 +450,7 @@ pub fn run_expert_recorded(
             run.ep.grip_force()
         );
     }
-    run.held_offset = Some([o[0] - tool[0], o[1] - tool[1], o[2] - tool[2]]);
+    run.watch.hold(&run.ep)?;
     // lift, carry, lower
     let lifted = [grasp[0], grasp[1], grasp[2] + exp.lift_m];
     run.move_to(lifted, true)?;
@@ -487,12 +463,12 @@ pub fn run_expert_recorded(
             run.tool()?,
             run.ep.object_pos(&obj.name)?,
             run.ep.grip_force(),
-            run.slip,
-            run.drop
+            run.watch.slip,
+            run.watch.drop
         );
     }
     // release and retreat
-    run.held_offset = None;
+    run.watch.release();
     run.grip = run.open;
     for _ in 0..12 {
         run.tick()?;
@@ -506,6 +482,6 @@ pub fn run_expert_recorded(
     for _ in 0..15 {
         run.tick()?;
     }
-    let outcome = run.ep.judge(run.drop, run.slip)?;
+    let outcome = run.ep.judge(run.watch.drop, run.watch.slip)?;
     Ok((outcome, run.ep.take_record()))
 }

@@ -6,7 +6,9 @@
 pub mod dataset;
 pub mod episode;
 pub mod error;
+pub mod evaluate;
 pub mod expert;
+pub mod grasp;
 pub mod reward;
 pub mod scenario;
 pub mod units;

@@ -1,0 +1,157 @@
+//! What `--policy SPEC` names: the scripted expert, a checkpoint folder, or (for
+//! tests and later issues) any [`Policy`] built by a function.
+//!
+//! `SPEC` is `expert`, a checkpoint folder (`model.json` + `model.safetensors`), or
+//! either behind a label, `LABEL=SPEC` (the label names the table's row). Policies
+//! are not `Sync`: the evaluation builds one instance per trial from its spec.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use haptic_policy::{FlowPolicy, Policy};
+
+use crate::error::{EvalError, Result};
+
+/// Builds a fresh policy for one trial, given the trial's seed (for the policy's own
+/// noise).
+pub type MakePolicy = dyn Fn(u64) -> Result<Box<dyn Policy>> + Send + Sync;
+
+/// A policy the evaluation can build, once per trial.
+#[derive(Clone)]
+pub struct PolicyMaker {
+    /// The tasks the policy knows, by scenario name, in its task-index order; `None`
+    /// when it takes any task (its task index is then the scenario's position in
+    /// the evaluation).
+    pub tasks: Option<Vec<String>>,
+    make: Arc<MakePolicy>,
+}
+
+impl PolicyMaker {
+    /// A maker from a function (in-test policies, remote policies).
+    pub fn new(tasks: Option<Vec<String>>, make: Arc<MakePolicy>) -> Self {
+        Self { tasks, make }
+    }
+
+    /// A [`FlowPolicy`] from a checkpoint folder. The folder's `model.json` is read
+    /// now, so a bad checkpoint fails before any trial runs.
+    pub fn checkpoint(dir: &Path) -> Result<Self> {
+        let meta = haptic_policy::checkpoint::read_meta(dir)
+            .map_err(|e| EvalError::Invalid(format!("policy checkpoint {}: {e}", dir.display())))?;
+        let tasks = meta.model.tasks.iter().map(|t| t.name.clone()).collect();
+        let dir = dir.to_path_buf();
+        let make = move |seed: u64| -> Result<Box<dyn Policy>> {
+            let p = FlowPolicy::from_checkpoint(&dir, seed).map_err(|e| {
+                EvalError::Invalid(format!("policy checkpoint {}: {e}", dir.display()))
+            })?;
+            Ok(Box::new(p))
+        };
+        Ok(Self {
+            tasks: Some(tasks),
+            make: Arc::new(make),
+        })
+    }
+
+    /// A new instance for a trial.
+    pub fn make(&self, seed: u64) -> Result<Box<dyn Policy>> {
+        (self.make)(seed)
+    }
+
+    /// The policy's task index of scenario `name` (`position` when it takes any).
+    pub fn task_index(&self, name: &str, position: usize) -> Result<usize> {
+        match &self.tasks {
+            None => Ok(position),
+            Some(t) => t.iter().position(|n| n == name).ok_or_else(|| {
+                EvalError::Invalid(format!(
+                    "the policy does not know task `{name}` (its tasks: {})",
+                    t.join(", ")
+                ))
+            }),
+        }
+    }
+}
+
+impl fmt::Debug for PolicyMaker {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("PolicyMaker")
+            .field("tasks", &self.tasks)
+            .finish_non_exhaustive()
+    }
+}
+
+/// How a policy drives the episodes.
+#[derive(Debug, Clone)]
+pub enum Driver {
+    /// The scripted expert (inverse kinematics on the twin).
+    Expert,
+    /// A policy in the closed loop.
+    Policy(PolicyMaker),
+}
+
+/// One evaluated policy: its label (a row of the tables) and its driver.
+#[derive(Debug, Clone)]
+pub struct PolicySpec {
+    pub label: String,
+    pub driver: Driver,
+}
+
+impl PolicySpec {
+    /// Parses one `SPEC` or `LABEL=SPEC` (see the module documentation).
+    pub fn parse(text: &str) -> Result<Self> {
+        let text = text.trim();
+        let (label, spec) = match text.split_once('=') {
+            Some((l, s)) if !l.trim().is_empty() => (Some(l.trim().to_string()), s.trim()),
+            Some(_) => {
+                return Err(EvalError::Invalid(format!(
+                    "--policy `{text}`: empty label before `=`"
+                )));
+            }
+            None => (None, text),
+        };
+        if spec.is_empty() {
+            return Err(EvalError::Invalid("--policy: empty SPEC".into()));
+        }
+        if spec == "expert" {
+            return Ok(Self {
+                label: label.unwrap_or_else(|| "expert".into()),
+                driver: Driver::Expert,
+            });
+        }
+        if spec.contains("://") {
+            return Err(EvalError::Invalid(format!(
+                "--policy `{spec}`: remote policies are not supported yet (give `expert` or a checkpoint folder)"
+            )));
+        }
+        let dir = PathBuf::from(spec);
+        if !dir.is_dir() {
+            return Err(EvalError::Invalid(format!(
+                "--policy `{spec}`: not `expert` and not a checkpoint folder (no such directory)"
+            )));
+        }
+        let label = label.unwrap_or_else(|| {
+            dir.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| spec.to_string())
+        });
+        Ok(Self {
+            label,
+            driver: Driver::Policy(PolicyMaker::checkpoint(&dir)?),
+        })
+    }
+
+    /// A policy built by a function, under `label`.
+    pub fn custom(label: &str, maker: PolicyMaker) -> Self {
+        Self {
+            label: label.into(),
+            driver: Driver::Policy(maker),
+        }
+    }
+
+    /// The scripted expert, labelled `expert`.
+    pub fn expert() -> Self {
+        Self {
+            label: "expert".into(),
+            driver: Driver::Expert,
+        }
+    }
+}

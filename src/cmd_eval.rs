@@ -1,0 +1,159 @@
+//! `haptic-twin eval`: policies in the closed loop on the paper's tasks, scored and
+//! reported (see `haptic_eval::evaluate`).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use haptic_eval::evaluate::{self, EvalConfig, Gate, LoopConfig, Mode, PolicySpec, report};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// `haptic-twin eval`.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Policies, comma-separated: `expert`, a checkpoint folder, or LABEL=SPEC.
+    #[arg(long, required = true, value_delimiter = ',')]
+    pub policy: Vec<String>,
+    /// Scenarios (names or TOML paths), comma-separated; the table's columns.
+    #[arg(long, value_delimiter = ',', default_value = "jar,waffles,egg")]
+    pub scenario: Vec<String>,
+    /// Trials per task and policy (the paper: 20).
+    #[arg(long, default_value_t = 20)]
+    pub trials: usize,
+    /// Seed of trial 0 (trial i uses seed + i, for every policy).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// sync (wait for each chunk) or async (LeRobot's asynchronous inference).
+    #[arg(long, default_value = "sync")]
+    pub mode: String,
+    /// Inference latency, passed in simulated time (ms).
+    #[arg(long, default_value_t = 0.0)]
+    pub latency_ms: f64,
+    /// sync: steps of each chunk executed before the next request (default: all K).
+    #[arg(long)]
+    pub action_steps: Option<usize>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write JUnit XML here (one case per policy and task; gates fail cases).
+    #[arg(long)]
+    pub junit: Option<PathBuf>,
+    /// Write every report file (Markdown, JSON, CSV, JUnit, chart PNG) into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Gates, TASK=RATE (0..1 or N%); the exit code is non-zero when a policy misses one.
+    #[arg(long, value_delimiter = ',')]
+    pub min_success: Vec<String>,
+    /// Log every trial to a Rerun recording (needs a build with the `rerun` feature).
+    #[arg(long)]
+    pub rerun: Option<PathBuf>,
+}
+
+/// Runs `eval`; `Ok(FAILURE)` when a gate fails.
+pub fn run(a: &EvalArgs) -> Result<ExitCode> {
+    let gates = a
+        .min_success
+        .iter()
+        .map(|g| g.parse::<Gate>())
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(path) = &a.rerun {
+        // hook for the Rerun logger (branch `rerun`): the trials' records are kept
+        // with `keep_records` and would be logged here
+        bail!(
+            "--rerun {}: this haptic-twin was not built with rerun (the `rerun` feature)",
+            path.display()
+        );
+    }
+    let policies = a
+        .policy
+        .iter()
+        .map(|s| PolicySpec::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mode: Mode = a.mode.parse()?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let cfg = EvalConfig {
+        policies,
+        scenarios: a.scenario.clone(),
+        trials: a.trials,
+        seed: a.seed,
+        loop_cfg: LoopConfig {
+            mode,
+            latency_ms: a.latency_ms,
+            action_steps: a.action_steps,
+            ..LoopConfig::default()
+        },
+        jobs,
+        keep_records: a.rerun.is_some(),
+    };
+    let total = cfg.policies.len() * cfg.scenarios.len() * cfg.trials;
+    let pb = if std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(total as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} trials  ETA {eta}  {msg}",
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .progress_chars("=> "),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let rep = evaluate::run_with_progress(&cfg, &|t| {
+        pb.inc(1);
+        pb.set_message(format!(
+            "{} {} #{}: {}",
+            t.policy,
+            t.task,
+            t.trial,
+            if t.success { "success" } else { "failure" }
+        ));
+    })?;
+    pb.finish_and_clear();
+    let failed = evaluate::check_gates(&rep, &gates)?;
+    say!("{}", report::markdown(&rep));
+    if let Some(p) = &a.json {
+        report::write_json(&rep, p)?;
+        eprintln!("wrote {}", p.display());
+    }
+    if let Some(p) = &a.junit {
+        report::write_junit(&rep, &gates, p)?;
+        eprintln!("wrote {}", p.display());
+    }
+    if let Some(dir) = &a.out {
+        for p in report::write_all(&rep, &gates, dir)? {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    let t = rep.timing;
+    let busy = (t.physics_s + t.inference_s).max(1e-9);
+    eprintln!(
+        "{} trials, {:.0} s simulated in {:.1} s wall on {} job(s) ({:.1}x real time); physics {:.1} s ({:.0}%), inference {:.1} s ({:.0}%, {} chunks, {:.2} ms each)",
+        t.trials,
+        t.simulated_s,
+        t.wall_s,
+        cfg.jobs,
+        t.simulated_s / t.wall_s.max(1e-9),
+        t.physics_s,
+        100.0 * t.physics_s / busy,
+        t.inference_s,
+        100.0 * t.inference_s / busy,
+        t.chunks,
+        1e3 * t.inference_s / (t.chunks.max(1) as f64)
+    );
+    if failed.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        for f in &failed {
+            eprintln!("gate failed: {f}");
+        }
+        Ok(ExitCode::FAILURE)
+    }
+}
