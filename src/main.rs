@@ -17,6 +17,8 @@ macro_rules! say {
 
 mod bench;
 mod cmd_dataset;
+mod cmd_eval;
+mod cmd_reproduce;
 mod cmd_train;
 mod scenario_arg;
 
@@ -88,6 +90,11 @@ enum Command {
     Train(cmd_train::TrainArgs),
     /// Distil an SA-RWFM teacher into a student that needs no tactile input.
     Distill(cmd_train::DistillArgs),
+    /// Score policies in the closed loop on the paper's tasks (tables, chart, gates).
+    Eval(cmd_eval::EvalArgs),
+    /// The paper's whole pipeline: dataset, rewards, baseline, teacher, student,
+    /// evaluation in sync and async modes, and our tables beside the paper's.
+    Reproduce(cmd_reproduce::ReproduceArgs),
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
@@ -160,7 +167,7 @@ enum SceneAction {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -168,7 +175,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Scene {
             action: SceneAction::Export { scenario, output },
@@ -261,8 +268,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
         Command::Train(a) => cmd_train::run_train(&a)?,
         Command::Distill(a) => cmd_train::run_distill(&a)?,
+        Command::Eval(a) => return cmd_eval::run(&a),
+        Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
 
 fn tactile_probe(

@@ -1,0 +1,365 @@
+//! `haptic-twin reproduce`: the paper's whole pipeline in one command, and our tables
+//! beside the paper's.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use haptic_eval::dataset::generate::{GenerateSpec, ScenarioCounts};
+use haptic_eval::dataset::{Dataset, generate, rewards};
+use haptic_eval::evaluate::{self, EvalConfig, EvalReport, PolicySpec};
+use haptic_eval::reward::RewardConfig;
+use haptic_eval::training::{self, TrainOptions};
+use haptic_policy::{ObsMode, PolicyKind};
+
+/// The paper's ablation table (Table: Ablation Study of Tactile Distillation): row,
+/// successes out of 20 for jar, waffles, egg, and the mean (%).
+pub const PAPER_ABLATION: [(&str, [u32; 3], f64); 4] = [
+    ("w/o TD, async", [16, 18, 15], 81.7),
+    ("w/o TD", [11, 17, 17], 75.0),
+    ("w/ TD, async", [14, 19, 15], 80.0),
+    ("w/ TD", [15, 18, 19], 86.7),
+];
+
+/// `haptic-twin reproduce`.
+#[derive(Args)]
+pub struct ReproduceArgs {
+    /// Output folder: dataset/, models/, eval-sync/, eval-async/, reproduce.md, reproduce.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// tiny (minutes, for CI: 3 episodes a task, a few training steps, 2 trials) or
+    /// paper (310 episodes, 2000 steps a model, 20 trials).
+    #[arg(long, default_value = "tiny")]
+    pub scale: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Parallel episodes and trials (default: the cores available).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Simulated inference latency of the policies (ms).
+    #[arg(long, default_value_t = 100.0)]
+    pub latency_ms: f64,
+}
+
+struct Scale {
+    spec: GenerateSpec,
+    steps: u64,
+    batch: usize,
+    stride: usize,
+    trials: usize,
+}
+
+fn scale(name: &str, seed: u64) -> Result<Scale> {
+    match name {
+        "tiny" => Ok(Scale {
+            spec: GenerateSpec {
+                scenarios: ["jar", "waffles", "egg"]
+                    .iter()
+                    .map(|s| ScenarioCounts {
+                        scenario: s.to_string(),
+                        success: 2,
+                        faulty: 1,
+                    })
+                    .collect(),
+                ..GenerateSpec::paper(seed)
+            },
+            steps: 20,
+            batch: 16,
+            stride: 8,
+            trials: 2,
+        }),
+        "paper" => Ok(Scale {
+            spec: GenerateSpec::paper(seed),
+            steps: 2000,
+            batch: 64,
+            stride: 1,
+            trials: 20,
+        }),
+        other => bail!("--scale `{other}`: allowed tiny, paper"),
+    }
+}
+
+/// Kendall's τ-b between two score lists (ties allowed).
+pub fn kendall_tau_b(a: &[f64], b: &[f64]) -> f64 {
+    let (mut c, mut d, mut ta, mut tb) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..a.len() {
+        for j in i + 1..a.len() {
+            let x = (a[i] - a[j]).signum() * ((a[i] - a[j]).abs() > 1e-12) as i32 as f64;
+            let y = (b[i] - b[j]).signum() * ((b[i] - b[j]).abs() > 1e-12) as i32 as f64;
+            if x == 0.0 && y == 0.0 {
+            } else if x == 0.0 {
+                ta += 1.0;
+            } else if y == 0.0 {
+                tb += 1.0;
+            } else if x == y {
+                c += 1.0;
+            } else {
+                d += 1.0;
+            }
+        }
+    }
+    let denom = ((c + d + ta) * (c + d + tb)).sqrt();
+    if denom == 0.0 { 0.0 } else { (c - d) / denom }
+}
+
+fn stage(name: &str, t0: Instant) {
+    eprintln!("[{:7.1} s] {name}", t0.elapsed().as_secs_f64());
+}
+
+fn cell_text(r: &EvalReport, policy: &str, task: &str) -> String {
+    r.cell(policy, task)
+        .map_or("-".into(), |c| format!("{}/{}", c.successes, c.trials))
+}
+
+fn mean_pct(r: &EvalReport, policy: &str) -> f64 {
+    r.means
+        .iter()
+        .find(|m| m.policy == policy)
+        .map_or(f64::NAN, |m| 100.0 * m.rate)
+}
+
+pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
+    let sc = scale(&a.scale, a.seed)?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let t0 = Instant::now();
+    let out = &a.out;
+    let data = out.join("dataset");
+    let models = out.join("models");
+    std::fs::create_dir_all(&models).with_context(|| format!("creating {}", models.display()))?;
+    // 1. the dataset (resumed if a previous run was interrupted)
+    stage(
+        &format!(
+            "generating {} episodes into {}",
+            sc.spec.plan()?.len(),
+            data.display()
+        ),
+        t0,
+    );
+    generate::generate(
+        &sc.spec,
+        &data,
+        jobs,
+        &AtomicBool::new(false),
+        0,
+        &mut |p, _, _| {
+            if p.done % 10 == 0 || p.done == p.total {
+                eprintln!("  {}/{} episodes", p.done, p.total);
+            }
+        },
+    )?;
+    let ds = Dataset::open(&data)?;
+    // 2. rewards
+    stage("computing the tactile safety reward", t0);
+    let rw = rewards::reward_dataset(&ds, &RewardConfig::default())?;
+    let datasets = vec![Dataset::open(&data)?];
+    // 3-5. baseline, teacher, student
+    let opts = TrainOptions {
+        steps: sc.steps,
+        batch: sc.batch,
+        seed: a.seed,
+        stride: sc.stride,
+        save_every: sc.steps,
+        resume: true,
+        ..TrainOptions::default()
+    };
+    let path = |n: &str| models.join(format!("{n}.safetensors"));
+    let quiet = &mut |_: &haptic_policy::StepStats, _: Option<f32>| {};
+    stage(&format!("training the baseline ({} steps)", sc.steps), t0);
+    training::train(
+        PolicyKind::Baseline,
+        ObsMode::State,
+        &datasets,
+        None,
+        &path("baseline"),
+        &opts,
+        quiet,
+    )?;
+    stage(
+        &format!("training the SA-RWFM teacher ({} steps)", sc.steps),
+        t0,
+    );
+    training::train(
+        PolicyKind::Teacher,
+        ObsMode::State,
+        &datasets,
+        Some(&path("baseline")),
+        &path("teacher"),
+        &opts,
+        quiet,
+    )?;
+    stage(&format!("distilling the student ({} steps)", sc.steps), t0);
+    let (_, distill) = training::distill(
+        &path("teacher"),
+        &datasets,
+        &path("student"),
+        0.5,
+        &TrainOptions {
+            resume: false,
+            ..opts.clone()
+        },
+        &mut |s| eprintln!("  {s}"),
+        quiet,
+    )?;
+    // 6. evaluation, sync and async
+    let specs = |()| -> Result<Vec<PolicySpec>> {
+        ["baseline", "teacher", "student"]
+            .iter()
+            .map(|n| {
+                PolicySpec::parse(&format!("{n}={}", path(n).display()))
+                    .map_err(anyhow::Error::from)
+            })
+            .collect()
+    };
+    let mut reports = vec![];
+    for mode in ["sync", "async"] {
+        stage(
+            &format!(
+                "evaluating baseline, teacher, student ({mode}, {} trials a task)",
+                sc.trials
+            ),
+            t0,
+        );
+        let mut cfg = EvalConfig::paper(specs(())?, a.seed + 1_000_000);
+        cfg.trials = sc.trials;
+        cfg.jobs = jobs;
+        cfg.loop_cfg.mode = mode.parse()?;
+        cfg.loop_cfg.latency_ms = a.latency_ms;
+        let r = evaluate::run(&cfg)?;
+        evaluate::report::write_all(&r, &[], &out.join(format!("eval-{mode}")))?;
+        reports.push(r);
+    }
+    let (sync, asyn) = (&reports[0], &reports[1]);
+    // 7. our tables beside the paper's
+    let tasks = ["jar", "waffles", "egg"];
+    let mut md = String::new();
+    md.push_str(&format!(
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models: {} optimizer steps each (state observations). Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
+        a.scale,
+        a.seed,
+        ds.info().total_episodes,
+        ds.info().total_frames,
+        sc.steps,
+        sc.trials,
+        a.latency_ms
+    ));
+    md.push_str("## Main results (sync)\n\nThe paper reports these as a bar chart without numbers (its Fig. of success rates), so only ours are listed.\n\n| Model | Jar | Waffles | Egg | Mean (%) |\n|---|---|---|---|---|\n");
+    for (label, key) in [
+        ("SmolVLA analogue (baseline)", "baseline"),
+        ("SA-RWFM teacher (tactile input)", "teacher"),
+        ("HapticVLA student (SA-RWFM + TD)", "student"),
+    ] {
+        md.push_str(&format!(
+            "| {label} | {} | {} | {} | {:.1} |\n",
+            cell_text(sync, key, tasks[0]),
+            cell_text(sync, key, tasks[1]),
+            cell_text(sync, key, tasks[2]),
+            mean_pct(sync, key)
+        ));
+    }
+    md.push_str("\n## Ablation of tactile distillation\n\nOurs: `w/o TD` is the SA-RWFM teacher (it reads the twin's tactile maps), `w/ TD` the distilled student (no tactile input).\n\n| Model | ours Jar | ours Waffles | ours Egg | ours Mean (%) | paper Jar | paper Waffles | paper Egg | paper Mean (%) |\n|---|---|---|---|---|---|---|---|---|\n");
+    let rows: [(&str, &EvalReport, &str); 4] = [
+        ("w/o TD, async", asyn, "teacher"),
+        ("w/o TD", sync, "teacher"),
+        ("w/ TD, async", asyn, "student"),
+        ("w/ TD", sync, "student"),
+    ];
+    let mut ours = vec![];
+    let mut theirs = vec![];
+    for ((label, r, key), (plabel, p, pmean)) in rows.iter().zip(PAPER_ABLATION) {
+        debug_assert_eq!(*label, plabel);
+        let m = mean_pct(r, key);
+        ours.push(m);
+        theirs.push(pmean);
+        md.push_str(&format!(
+            "| {label} | {} | {} | {} | {m:.1} | {}/20 | {}/20 | {}/20 | {pmean} |\n",
+            cell_text(r, key, tasks[0]),
+            cell_text(r, key, tasks[1]),
+            cell_text(r, key, tasks[2]),
+            p[0],
+            p[1],
+            p[2]
+        ));
+    }
+    let tau = kendall_tau_b(&ours, &theirs);
+    md.push_str(&format!(
+        "\nRank agreement of the four rows' means with the paper's: Kendall τ-b = {tau:.3}.\n\nDistillation: {} samples; student vs teacher chunk MSE on held-out episodes {:.3} before Stage 3, {:.3} after; validation flow-matching loss {:.4}.\n\nReward: {} episodes, {} holding steps, {} slip steps.\n\nFull reports: `eval-sync/`, `eval-async/`. Wall time {:.0} s.\n",
+        distill.samples,
+        distill.val_mse_vs_teacher_before,
+        distill.val_mse_vs_teacher_after,
+        distill.val_fm_loss,
+        rw.summary.episodes,
+        rw.summary.holding_steps,
+        rw.summary.slip_steps,
+        t0.elapsed().as_secs_f64()
+    ));
+    let main_rows: Vec<serde_json::Value> = ["baseline", "teacher", "student"]
+        .iter()
+        .map(|k| {
+            let cells: Vec<_> = tasks
+                .iter()
+                .map(|t| sync.cell(k, t).map(|c| (c.successes, c.trials)))
+                .collect();
+            serde_json::json!({"policy": k, "mean_pct": mean_pct(sync, k), "tasks": cells})
+        })
+        .collect();
+    let ablation: Vec<serde_json::Value> = rows
+        .iter()
+        .zip(PAPER_ABLATION)
+        .map(|((l, r, k), (_, p, pm))| {
+            let cells: Vec<_> = tasks
+                .iter()
+                .map(|t| r.cell(k, t).map(|c| (c.successes, c.trials)))
+                .collect();
+            serde_json::json!({
+                "row": l, "ours_mean_pct": mean_pct(r, k), "ours": cells,
+                "paper_mean_pct": pm, "paper": p,
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "scale": a.scale,
+        "seed": a.seed,
+        "main": main_rows,
+        "ablation": ablation,
+        "kendall_tau_b": tau,
+        "distill": distill,
+    });
+    write(out, "reproduce.md", md.as_bytes())?;
+    write(
+        out,
+        "reproduce.json",
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    say!("{md}");
+    stage(&format!("done: {}", out.join("reproduce.md").display()), t0);
+    Ok(())
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {
+    let p = dir.join(name);
+    haptic_eval::dataset::write_atomic(&p, bytes)
+        .with_context(|| format!("writing {}", p.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::kendall_tau_b;
+
+    #[test]
+    fn kendall_tau_by_hand() {
+        assert_eq!(kendall_tau_b(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]), 1.0);
+        assert_eq!(kendall_tau_b(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]), -1.0);
+        // paper's means against themselves with one swap: (4 choose 2) = 6 pairs
+        let p = [81.7, 75.0, 80.0, 86.7];
+        let q = [75.0, 81.7, 80.0, 86.7];
+        assert!((kendall_tau_b(&p, &q) - (4.0 / 6.0)).abs() < 1e-12);
+        // ties: τ-b = (C - D) / sqrt((C+D+Tx)(C+D+Ty)); here C=2, D=0, Tx=1, Ty=0
+        let t = kendall_tau_b(&[1.0, 1.0, 2.0], &[1.0, 2.0, 3.0]);
+        assert!((t - 2.0 / (3.0f64 * 2.0).sqrt()).abs() < 1e-12, "{t}");
+    }
+}

@@ -1,0 +1,63 @@
+//! `reproduce --scale tiny`: the paper's whole pipeline end to end (dataset, rewards,
+//! baseline, teacher, student, sync and async evaluation), writing every report file.
+
+use std::process::Command;
+
+#[test]
+fn reproduce_tiny_writes_every_report() {
+    let out = std::env::temp_dir().join(format!("haptic-twin-reproduce-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+        .args(["reproduce", "--scale", "tiny", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "reproduce.md",
+        "reproduce.json",
+        "dataset/meta/info.json",
+        "dataset/meta/rewards/steps.parquet",
+        "models/baseline.safetensors",
+        "models/teacher.safetensors",
+        "models/student.safetensors",
+        "models/student.targets.safetensors",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    for mode in ["sync", "async"] {
+        for f in [
+            "report.md",
+            "report.json",
+            "table.csv",
+            "trials.csv",
+            "junit.xml",
+            "success_rate.png",
+        ] {
+            let p = out.join(format!("eval-{mode}")).join(f);
+            assert!(
+                p.is_file() && std::fs::metadata(&p).unwrap().len() > 0,
+                "missing {}",
+                p.display()
+            );
+        }
+    }
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("reproduce.json")).unwrap()).unwrap();
+    assert_eq!(j["ablation"].as_array().unwrap().len(), 4);
+    assert_eq!(j["ablation"][3]["paper_mean_pct"], 86.7);
+    let tau = j["kendall_tau_b"].as_f64().unwrap();
+    assert!((-1.0..=1.0).contains(&tau));
+    // every policy met 2 trials on each of the three tasks, in both modes
+    for row in j["ablation"].as_array().unwrap() {
+        for cell in row["ours"].as_array().unwrap() {
+            assert_eq!(cell[1], 2, "{row}");
+        }
+    }
+    let md = std::fs::read_to_string(out.join("reproduce.md")).unwrap();
+    assert!(
+        md.contains("Kendall") && md.contains("w/ TD, async"),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
