@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::config::RewardConfig;
 use super::contact::{SIDES, StepContact, side_deltas};
 use super::episode::EpisodeInput;
-use super::error::{RewardError, RewardResult};
+use super::error::RewardResult;
 use super::stats::quantile;
 
 /// Every number the reward equations use: thresholds calibrated from the dataset, then
@@ -156,8 +156,18 @@ impl Calibration {
     }
 }
 
+/// The scale when no taxel of any frame reads above `contact_taxel_n` (raw N): the
+/// sensor's 1 N floor. Nothing is then active, every `r_t` is 0 and the risk is 0 (a
+/// grasp too gentle for the sensor to see costs nothing), instead of an error.
+pub const NO_CONTACT_SCALE: f64 = 1.0;
+
+/// Thresholds used when no side is active at a holding step (none of them is then
+/// compared with anything at a holding step): the safe band `[0, 1]` and limits of 1
+/// in normalised units (1 = the calibration scale).
+pub const NO_HOLDING_LIMITS: [f64; 4] = [0.0, 1.0, 1.0, 1.0];
+
 /// The `scale_quantile` of raw taxel readings above `contact_taxel_n` (raw N), over both
-/// pads of every frame.
+/// pads of every frame; [`NO_CONTACT_SCALE`] when there is none.
 pub fn normalisation_scale(episodes: &[EpisodeInput], cfg: &RewardConfig) -> RewardResult<f64> {
     let readings: Vec<f64> = episodes
         .iter()
@@ -166,14 +176,7 @@ pub fn normalisation_scale(episodes: &[EpisodeInput], cfg: &RewardConfig) -> Rew
         .map(|&v| f64::from(v))
         .filter(|&v| v > cfg.contact_taxel_n)
         .collect();
-    quantile(&readings, cfg.scale_quantile).ok_or_else(|| {
-        RewardError::Calibration(format!(
-            "no taxel reading above contact_taxel_n = {} N in {} episodes: cannot estimate \
-             the normalisation scale",
-            cfg.contact_taxel_n,
-            episodes.len()
-        ))
-    })
+    Ok(quantile(&readings, cfg.scale_quantile).unwrap_or(NO_CONTACT_SCALE))
 }
 
 /// Quantile thresholds given the normalisation scale (raw N).
@@ -207,23 +210,14 @@ pub fn thresholds(
             prev = Some(cur);
         }
     }
-    let need = |values: &[f64], q: f64| {
-        quantile(values, q).ok_or_else(|| {
-            RewardError::Calibration(format!(
-                "no active side at a holding step in {} episodes (active_threshold = {}, \
-                 holding_min_sides = {}): cannot calibrate f_min, f_max, p_max, c_max",
-                episodes.len(),
-                cfg.active_threshold,
-                cfg.holding_min_sides
-            ))
-        })
-    };
+    // no active side at a holding step: the neutral limits of NO_HOLDING_LIMITS
+    let [f_lo, f_hi, p_hi, c_hi] = NO_HOLDING_LIMITS;
     Ok(Thresholds {
         scale,
-        f_min: need(&f, cfg.q_f_min)?,
-        f_max: need(&f, cfg.q_f_max)?,
-        p_max: need(&p, cfg.q_p_max)?,
-        c_max: need(&c, cfg.q_c_max)?,
+        f_min: quantile(&f, cfg.q_f_min).unwrap_or(f_lo),
+        f_max: quantile(&f, cfg.q_f_max).unwrap_or(f_hi),
+        p_max: quantile(&p, cfg.q_p_max).unwrap_or(p_hi),
+        c_max: quantile(&c, cfg.q_c_max).unwrap_or(c_hi),
         delta: quantile(&asym, cfg.q_delta).unwrap_or(0.0),
         c_op: quantile(&dcop, cfg.q_c_op).map_or(cfg.min_c_op, |v| v.max(cfg.min_c_op)),
         d_f: quantile(&df, cfg.q_d_f).map_or(cfg.min_d_f, |v| v.max(cfg.min_d_f)),
@@ -249,10 +243,19 @@ mod tests {
     }
 
     #[test]
-    fn no_contact_is_an_error() {
-        let ep = episode(vec![[uniform(0.0), map_with(&[(0, 0, 0.005)])]], vec![true]);
-        let err = normalisation_scale(&[ep], &RewardConfig::default()).unwrap_err();
-        assert!(err.to_string().contains("contact_taxel_n"), "{err}");
+    fn no_contact_falls_back_to_the_floor_scale_and_costs_nothing() {
+        let ep = episode(
+            vec![[uniform(0.0), map_with(&[(0, 0, 0.005)])]; 3],
+            vec![true; 3],
+        );
+        let cfg = RewardConfig::default();
+        let s = normalisation_scale(std::slice::from_ref(&ep), &cfg).unwrap();
+        assert_eq!(s, NO_CONTACT_SCALE);
+        let t = thresholds(std::slice::from_ref(&ep), s, &cfg).unwrap();
+        assert_eq!([t.f_min, t.f_max, t.p_max, t.c_max], NO_HOLDING_LIMITS);
+        let out = crate::reward::compute_rewards(&[ep], &cfg).unwrap();
+        assert!(out.steps.iter().all(|r| r.r == 0.0 && !r.holding));
+        assert_eq!(out.episodes[0].risk, 0.0);
     }
 
     #[test]
@@ -289,10 +292,13 @@ mod tests {
     }
 
     #[test]
-    fn no_holding_is_an_error() {
-        let ep = episode(vec![[uniform(1.0), uniform(1.0)]], vec![false]);
-        let err = Calibration::from_dataset(&[ep], &RewardConfig::default()).unwrap_err();
-        assert!(err.to_string().contains("holding"), "{err}");
+    fn no_holding_takes_the_neutral_limits_but_keeps_the_scale() {
+        // contact everywhere, but the gripper never closed: nothing to calibrate the
+        // band on, so the neutral limits apply; the scale still comes from the data
+        let ep = episode(vec![[uniform(2.0), uniform(2.0)]], vec![false]);
+        let cal = Calibration::from_dataset(&[ep], &RewardConfig::default()).unwrap();
+        assert_eq!(cal.scale, 2.0);
+        assert_eq!([cal.f_min, cal.f_max, cal.p_max, cal.c_max], NO_HOLDING_LIMITS);
     }
 
     #[test]
