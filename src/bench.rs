@@ -35,7 +35,7 @@ fn paired_secs(mut a: impl FnMut(), mut b: impl FnMut()) -> (f64, f64, f64) {
     (median(ta), median(tb), median(ratio))
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
@@ -77,6 +77,7 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
     let bare_rate = steps as f64 / bare_s;
     let twin_rate = steps as f64 / twin_s;
     let pads = pads_on_off(seconds)?;
+    let rerun = crate::bench_rerun::rerun_overhead(crate::bench_rerun::rounds_for(seconds))?;
     let report = json!({
         "steps_per_round": steps,
         "rounds": ROUNDS,
@@ -88,6 +89,7 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
             "twin_realtime_factor": twin_rate * dt,
         },
         "tactile": pads,
+        "rerun_logging": rerun,
     });
     if as_json {
         say!("{}", serde_json::to_string_pretty(&report)?);
@@ -113,6 +115,17 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
                 .as_f64()
                 .unwrap_or(0.0)
         );
+        match report["rerun_logging"]["with_over_without_time_ratio"].as_f64() {
+            Some(r) => say!(
+                "rerun logging overhead, jar expert rollout to an .rrd file (no cameras): time ratio with/without {r:.3} ({:.2} s vs {:.2} s, {} bytes)",
+                report["rerun_logging"]["rollout_with_rerun_file_s"]
+                    .as_f64()
+                    .unwrap_or(0.0),
+                report["rerun_logging"]["rollout_s"].as_f64().unwrap_or(0.0),
+                report["rerun_logging"]["rrd_bytes"]
+            ),
+            None => say!("rerun logging overhead: skipped (built without the `rerun` feature)"),
+        }
     }
     Ok(())
 }

@@ -45,6 +45,11 @@ pub struct GenerateArgs {
     /// Make shard I of N (I from 0); merge shards with `haptic-twin dataset merge`.
     #[arg(long)]
     pub shard: Option<String>,
+    /// With --rerun/--rerun-connect: how many of this run's first episodes to record.
+    #[arg(long, default_value_t = 3)]
+    pub rerun_episodes: usize,
+    #[command(flatten)]
+    pub rerun: crate::cmd_rerun::RerunTarget,
 }
 
 /// `haptic-twin reward`.
@@ -159,7 +164,40 @@ pub fn run_generate(a: &GenerateArgs) -> Result<()> {
     let mut first = true;
     let mut successes = 0usize;
     let mut made = 0usize;
-    let times = generate::generate(&spec, &a.out, jobs, &stop, 0, &mut |p, _, _| {
+    crate::cmd_rerun::check_target(&a.rerun)?;
+    let mut logger = crate::cmd_rerun::open_logger(&a.rerun)?;
+    let scenarios: std::collections::BTreeMap<String, haptic_eval::scenario::Scenario> = spec
+        .scenarios
+        .iter()
+        .map(|c| {
+            Ok((
+                c.scenario.clone(),
+                haptic_eval::scenario::Scenario::resolve(&c.scenario)?,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let keep = if logger.is_some() {
+        a.rerun_episodes
+    } else {
+        0
+    };
+    let mut log_err: Option<anyhow::Error> = None;
+    let times = generate::generate(&spec, &a.out, jobs, &stop, keep, &mut |p, enc, record| {
+        if let (Some(l), Some(r)) = (logger.as_mut(), record)
+            && log_err.is_none()
+        {
+            let prefix = format!("episode_{:06}", p.done - 1);
+            if let Err(e) = l.log(
+                &prefix,
+                &scenarios[&p.episode.scenario],
+                p.episode.seed,
+                &p.episode.fault,
+                &enc.outcome,
+                r,
+            ) {
+                log_err = Some(e);
+            }
+        }
         if first {
             first = false;
             if p.resumed > 0 {
@@ -192,6 +230,12 @@ pub fn run_generate(a: &GenerateArgs) -> Result<()> {
     });
     pb.finish_and_clear();
     let times = times.with_context(|| format!("generating into {}", a.out.display()))?;
+    if let Some(e) = log_err {
+        return Err(e.context("recording for Rerun (the dataset itself is complete)"));
+    }
+    if let Some(l) = logger {
+        l.finish()?;
+    }
     let ds = Dataset::open(&a.out)?;
     let secs = t0.elapsed().as_secs_f64();
     say!(

@@ -5,7 +5,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use clap::Args;
 use haptic_eval::evaluate::{self, EvalConfig, Gate, LoopConfig, Mode, PolicySpec, report};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -49,9 +49,9 @@ pub struct EvalArgs {
     /// Gates, TASK=RATE (0..1 or N%); the exit code is non-zero when a policy misses one.
     #[arg(long, value_delimiter = ',')]
     pub min_success: Vec<String>,
-    /// Log every trial to a Rerun recording (needs a build with the `rerun` feature).
-    #[arg(long)]
-    pub rerun: Option<PathBuf>,
+    /// Where to log every trial for Rerun (a file, or a running viewer).
+    #[command(flatten)]
+    pub rerun: crate::cmd_rerun::RerunTarget,
 }
 
 /// Runs `eval`; `Ok(FAILURE)` when a gate fails.
@@ -61,14 +61,8 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
         .iter()
         .map(|g| g.parse::<Gate>())
         .collect::<Result<Vec<_>, _>>()?;
-    if let Some(path) = &a.rerun {
-        // hook for the Rerun logger (branch `rerun`): the trials' records are kept
-        // with `keep_records` and would be logged here
-        bail!(
-            "--rerun {}: this haptic-twin was not built with rerun (the `rerun` feature)",
-            path.display()
-        );
-    }
+    crate::cmd_rerun::check_target(&a.rerun)?;
+    let mut logger = crate::cmd_rerun::open_logger(&a.rerun)?;
     let policies = a
         .policy
         .iter()
@@ -90,7 +84,7 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             ..LoopConfig::default()
         },
         jobs,
-        keep_records: a.rerun.is_some(),
+        keep_records: logger.is_some(),
     };
     let total = cfg.policies.len() * cfg.scenarios.len() * cfg.trials;
     let pb = if std::io::stderr().is_terminal() {
@@ -117,6 +111,37 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
         ));
     })?;
     pb.finish_and_clear();
+    if let Some(mut l) = logger.take() {
+        for (t, r) in rep.trials.iter().zip(&rep.records) {
+            let Some(r) = r else { continue };
+            let s = haptic_eval::scenario::Scenario::resolve(&t.task)?;
+            let prefix = format!("{}_{}_{:03}", t.policy, t.task, t.trial)
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect::<String>();
+            let o = haptic_eval::episode::Outcome {
+                scenario: t.task.clone(),
+                seed: t.seed,
+                success: t.success,
+                drop: matches!(t.failure, Some(haptic_eval::evaluate::FailureKind::Drop)),
+                slip: matches!(t.failure, Some(haptic_eval::evaluate::FailureKind::Slip)),
+                damage: matches!(t.failure, Some(haptic_eval::evaluate::FailureKind::Damage)),
+                reason: t.reason.clone(),
+                peak_force_n: t.peak_force_n,
+                steps: t.steps,
+                damage_trace: vec![],
+                qpos_hash: t.qpos_hash,
+            };
+            l.log(&prefix, &s, t.seed, "none", &o, r)?;
+        }
+        l.finish()?;
+    }
     let failed = evaluate::check_gates(&rep, &gates)?;
     say!("{}", report::markdown(&rep));
     if let Some(p) = &a.json {

@@ -16,9 +16,11 @@ macro_rules! say {
 }
 
 mod bench;
+mod bench_rerun;
 mod cmd_dataset;
 mod cmd_eval;
 mod cmd_reproduce;
+mod cmd_rerun;
 mod cmd_train;
 mod scenario_arg;
 
@@ -70,6 +72,8 @@ enum Command {
         seed: u64,
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        rerun: cmd_rerun::RerunTarget,
     },
     /// The fingertip tactile pads.
     Tactile {
@@ -95,6 +99,8 @@ enum Command {
     /// The paper's whole pipeline: dataset, rewards, baseline, teacher, student,
     /// evaluation in sync and async modes, and our tables beside the paper's.
     Reproduce(cmd_reproduce::ReproduceArgs),
+    /// Replay a dataset episode for the Rerun viewer (3D, tactile maps, plots, rewards).
+    View(cmd_rerun::ViewArgs),
     /// Measure physics throughput (prints a table, or JSON).
     Bench {
         #[arg(long)]
@@ -219,13 +225,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             fault,
             seed,
             json,
+            rerun,
         } => {
+            cmd_rerun::check_target(&rerun)?;
             if !expert {
                 anyhow::bail!("rollout needs a driver: pass --expert (policies come with `eval`)");
             }
             let s = haptic_eval::scenario::Scenario::resolve(&scenario)?;
             let fault: haptic_eval::expert::Fault = fault.as_deref().unwrap_or("none").parse()?;
-            let o = haptic_eval::expert::run_expert(&s, seed, fault)?;
+            let o = cmd_rerun::run_rollout(&s, seed, fault, &rerun)?;
             if json {
                 say!(
                     "{}",
@@ -270,6 +278,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Distill(a) => cmd_train::run_distill(&a)?,
         Command::Eval(a) => return cmd_eval::run(&a),
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
+        Command::View(a) => cmd_rerun::view(&a)?,
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -9,6 +9,8 @@ pub mod error;
 pub mod evaluate;
 pub mod expert;
 pub mod grasp;
+#[cfg(feature = "rerun")]
+pub mod rerun_log;
 pub mod reward;
 pub mod scenario;
 pub mod training;

@@ -321,6 +321,13 @@ impl Twin {
         Ok(())
     }
 
+    /// Places one arm at servo positions (servo radians, as [`Twin::servo_positions`]
+    /// reads them) at rest; see [`Twin::set_joint_positions`].
+    pub fn set_servo_positions(&mut self, side: Side, servo: [f64; 6]) -> Result<()> {
+        let gear = self.arm(side)?.gear;
+        self.set_joint_positions(side, std::array::from_fn(|i| servo[i] / gear[i]))
+    }
+
     /// World pose of one arm's tool point `<side>_gripperframe`: position (m) and
     /// row-major rotation matrix.
     pub fn tool_pose(&self, side: Side) -> Result<([f64; 3], [f64; 9])> {

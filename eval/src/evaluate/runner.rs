@@ -263,7 +263,10 @@ fn run_expert_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
         plan.scenario,
         plan.seed,
         Fault::None,
-        Some(RecordOptions::default()),
+        Some(RecordOptions {
+            body_poses: plan.keep_record,
+            ..RecordOptions::default()
+        }),
     )?;
     let physics_s = t0.elapsed().as_secs_f64();
     let reward_input = record.reward_input(0, plan.task_position as i64, &outcome);
@@ -482,7 +485,10 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
     let inputs = policy.inputs();
     let mut ep = Episode::new(plan.scenario, plan.seed)?;
     if plan.keep_record {
-        ep.record(RecordOptions::default())?;
+        ep.record(RecordOptions {
+            body_poses: true,
+            ..RecordOptions::default()
+        })?;
     }
     let rig = if inputs.images {
         Some(CameraRig::new(&ep.twin, CAMERA_SIZE.0, CAMERA_SIZE.1)?)

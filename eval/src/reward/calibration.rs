@@ -298,7 +298,10 @@ mod tests {
         let ep = episode(vec![[uniform(2.0), uniform(2.0)]], vec![false]);
         let cal = Calibration::from_dataset(&[ep], &RewardConfig::default()).unwrap();
         assert_eq!(cal.scale, 2.0);
-        assert_eq!([cal.f_min, cal.f_max, cal.p_max, cal.c_max], NO_HOLDING_LIMITS);
+        assert_eq!(
+            [cal.f_min, cal.f_max, cal.p_max, cal.c_max],
+            NO_HOLDING_LIMITS
+        );
     }
 
     #[test]
