@@ -354,10 +354,14 @@ mod tests {
     fn kendall_tau_by_hand() {
         assert_eq!(kendall_tau_b(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]), 1.0);
         assert_eq!(kendall_tau_b(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]), -1.0);
-        // paper's means against themselves with one swap: (4 choose 2) = 6 pairs
+        // one adjacent swap among (4 choose 2) = 6 pairs: C = 5, D = 1
+        let p = [75.0, 80.0, 81.7, 86.7];
+        let q = [80.0, 75.0, 81.7, 86.7];
+        assert!((kendall_tau_b(&p, &q) - (4.0 / 6.0)).abs() < 1e-12);
+        // a swap across a third value: (0,1), (0,2), (1,2) discordant, C = D = 3
         let p = [81.7, 75.0, 80.0, 86.7];
         let q = [75.0, 81.7, 80.0, 86.7];
-        assert!((kendall_tau_b(&p, &q) - (4.0 / 6.0)).abs() < 1e-12);
+        assert_eq!(kendall_tau_b(&p, &q), 0.0);
         // ties: τ-b = (C - D) / sqrt((C+D+Tx)(C+D+Ty)); here C=2, D=0, Tx=1, Ty=0
         let t = kendall_tau_b(&[1.0, 1.0, 2.0], &[1.0, 2.0, 3.0]);
         assert!((t - 2.0 / (3.0f64 * 2.0).sqrt()).abs() < 1e-12, "{t}");
