@@ -388,44 +388,81 @@ fn print_summary(ds: &Dataset, out: &RewardOutput) {
 
 /// `haptic-twin dataset bench`: jar episodes per second without cameras at 1 and 2
 /// jobs (their ratio), and with the three cameras at 128x128, with each run's split
-/// of time by stage. Measured in one run, into temporary folders.
-pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
+/// of time by stage. Measured in one run, into temporary folders: the 1-job and 2-job
+/// runs alternate for `rounds` rounds (the machine's noise hits both alike) and the
+/// medians are reported, with the median of the per-round ratios.
+pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: bool) -> Result<()> {
+    if episodes == 0 || rounds == 0 {
+        bail!("dataset bench: --episodes and --rounds must be at least 1");
+    }
     let base = std::env::temp_dir().join(format!("haptic-twin-dsbench-{}", std::process::id()));
-    let mut rows = vec![];
-    for (label, jobs, cams) in [
-        ("no cameras, 1 job", 1, "none"),
-        ("no cameras, 2 jobs", 2, "none"),
-        ("3 cameras 128x128, 2 jobs", 2, "top,wrist_left,wrist_right"),
-    ] {
-        let out = base.join(label.replace([' ', ','], "_"));
-        let _ = std::fs::remove_dir_all(&out);
-        let spec = GenerateSpec {
-            scenarios: vec![ScenarioCounts {
-                scenario: "jar".into(),
-                success: episodes,
-                faulty: 0,
-            }],
-            seed: 0,
-            cameras: parse_cameras(cams)?,
-            width: 128,
-            height: 128,
-            shard: None,
+    let run =
+        |label: &str, jobs: usize, cams: &str, n: usize| -> Result<(f64, generate::StageTimes)> {
+            let out = base.join(label.replace([' ', ','], "_"));
+            let _ = std::fs::remove_dir_all(&out);
+            let spec = GenerateSpec {
+                scenarios: vec![ScenarioCounts {
+                    scenario: "jar".into(),
+                    success: n,
+                    faulty: 0,
+                }],
+                seed: 0,
+                cameras: parse_cameras(cams)?,
+                width: 128,
+                height: 128,
+                shard: None,
+            };
+            let t0 = Instant::now();
+            let times = generate::generate(
+                &spec,
+                &out,
+                jobs,
+                &AtomicBool::new(false),
+                0,
+                &mut |_, _, _| {},
+            )?;
+            let secs = t0.elapsed().as_secs_f64();
+            let _ = std::fs::remove_dir_all(&out);
+            Ok((n as f64 / secs, times))
         };
-        let t0 = Instant::now();
-        let times = generate::generate(
-            &spec,
-            &out,
-            jobs,
-            &AtomicBool::new(false),
-            0,
-            &mut |_, _, _| {},
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mut one, mut two, mut ratios) = (vec![], vec![], vec![]);
+    let (mut t_one, mut t_two) = (
+        generate::StageTimes::default(),
+        generate::StageTimes::default(),
+    );
+    for r in 0..rounds {
+        let (a, ta) = run("no cameras, 1 job", 1, "none", episodes)?;
+        let (b, tb) = run("no cameras, 2 jobs", 2, "none", episodes)?;
+        eprintln!(
+            "round {}/{rounds}: {a:.2} and {b:.2} episodes/s, {:.2}x",
+            r + 1,
+            b / a
+        );
+        one.push(a);
+        two.push(b);
+        ratios.push(b / a);
+        t_one.add(&ta);
+        t_two.add(&tb);
+    }
+    let mut rows = vec![
+        ("no cameras, 1 job".to_string(), median(one), t_one),
+        ("no cameras, 2 jobs".to_string(), median(two), t_two),
+    ];
+    if camera_episodes > 0 {
+        let (c, tc) = run(
+            "3 cameras 128x128, 2 jobs",
+            2,
+            "top,wrist_left,wrist_right",
+            camera_episodes,
         )?;
-        let secs = t0.elapsed().as_secs_f64();
-        let _ = std::fs::remove_dir_all(&out);
-        rows.push((label, episodes as f64 / secs, times));
+        rows.push(("3 cameras 128x128, 2 jobs".to_string(), c, tc));
     }
     let _ = std::fs::remove_dir_all(&base);
-    let ratio = rows[1].1 / rows[0].1;
+    let ratio = median(ratios.clone());
     if json {
         let v: Vec<_> = rows
             .iter()
@@ -433,13 +470,17 @@ pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
             .collect();
         say!(
             "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({"runs": v, "jobs2_over_jobs1": ratio})
-            )?
+            serde_json::to_string_pretty(&serde_json::json!({
+                "runs": v,
+                "jobs2_over_jobs1": ratio,
+                "round_ratios": ratios,
+            }))?
         );
         return Ok(());
     }
-    say!("jar episodes, {episodes} per run");
+    say!(
+        "jar episodes: {episodes} per run without cameras (median of {rounds} alternated rounds), {camera_episodes} with cameras"
+    );
     for (label, eps, t) in &rows {
         let total = t.simulate_s + t.encode_s + t.write_s;
         let pct = |v: f64| 100.0 * v / total.max(1e-9);
@@ -455,7 +496,7 @@ pub fn run_bench(episodes: usize, json: bool) -> Result<()> {
             pct(t.write_s)
         );
     }
-    say!("2 jobs / 1 job: {ratio:.2}x");
+    say!("2 jobs / 1 job: {ratio:.2}x (median of the rounds' ratios)");
     Ok(())
 }
 

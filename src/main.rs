@@ -151,9 +151,15 @@ enum DatasetAction {
     },
     /// Generation throughput: jar episodes/s at 1 and 2 jobs, and with cameras.
     Bench {
-        /// Episodes per run.
-        #[arg(long, default_value_t = 6)]
+        /// Episodes per run without cameras.
+        #[arg(long, default_value_t = 16)]
         episodes: usize,
+        /// Rounds of (1 job, 2 jobs) runs, alternated; medians are reported.
+        #[arg(long, default_value_t = 5)]
+        rounds: usize,
+        /// Episodes of the run with three cameras (0 skips it).
+        #[arg(long, default_value_t = 2)]
+        camera_episodes: usize,
         #[arg(long)]
         json: bool,
     },
@@ -271,8 +277,14 @@ fn run(cli: Cli) -> Result<ExitCode> {
             action: DatasetAction::Info { dataset, json },
         } => cmd_dataset::run_info(&dataset, json)?,
         Command::Dataset {
-            action: DatasetAction::Bench { episodes, json },
-        } => cmd_dataset::run_bench(episodes, json)?,
+            action:
+                DatasetAction::Bench {
+                    episodes,
+                    rounds,
+                    camera_episodes,
+                    json,
+                },
+        } => cmd_dataset::run_bench(episodes, rounds, camera_episodes, json)?,
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
         Command::Train(a) => cmd_train::run_train(&a)?,
         Command::Distill(a) => cmd_train::run_distill(&a)?,

@@ -167,6 +167,19 @@ pub struct StageTimes {
     pub write_s: f64,
 }
 
+impl StageTimes {
+    /// Adds another run's times to these.
+    pub fn add(&mut self, o: &StageTimes) {
+        self.simulate_s += o.simulate_s;
+        self.stages.physics_s += o.stages.physics_s;
+        self.stages.tactile_s += o.stages.tactile_s;
+        self.stages.damage_s += o.stages.damage_s;
+        self.stages.render_s += o.stages.render_s;
+        self.encode_s += o.encode_s;
+        self.write_s += o.write_s;
+    }
+}
+
 /// Generates (or resumes) the dataset at `out`. `on_commit` is called after each
 /// committed episode, with the episode's full recording (every body's pose at every
 /// tick, for 3D replays) for the first `keep_records` episodes of the plan; setting `stop` ends the run cleanly: nothing more is committed,

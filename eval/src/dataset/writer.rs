@@ -45,6 +45,8 @@ pub struct DatasetWriter {
 pub fn parquet_bytes(batch: &RecordBatch) -> Result<Vec<u8>, DatasetError> {
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
+        // measured values rarely repeat: dictionary pages only cost hashing
+        .set_dictionary_enabled(false)
         .build();
     let mut out = Vec::new();
     let mut w = ArrowWriter::try_new(&mut out, batch.schema(), Some(props))
