@@ -1,0 +1,588 @@
+#!/usr/bin/env python3
+"""PyTorch (CPU, eager) mirror of haptic-policy's flow-matching action expert, for timing
+one-chunk inference side by side with the candle version
+(`cargo run --release -p haptic-policy --example bench_inference`).
+
+What one timed "chunk" is, as in `policy/src/bench.rs::time_policy` and
+`FlowPolicy::act`: build the batch-1 observation tensors from plain values, draw the
+noise (600 standard normals), encode the observation once (context + the velocity net's
+context terms), 10 Euler steps of the velocity net over the K=50 x 12 chunk, denormalise,
+hold the DoF-masked values at the joint state and hand the actions back as plain floats.
+Warm-up: `clamp(iters, 3, 20)` calls, then `iters` timed calls; median / min / mean.
+
+The architecture (layers, sizes, activations, zero-initialised adaLN-Zero layers, the
+per-arm shared state projection, the sinusoidal time embedding) follows
+`policy/src/model/*.rs` and `ModelConfig::so101` (`policy/src/config.rs`); parameter
+names follow ours too (`velocity.blocks.0.film_ctx.weight`, ...). Weights are random:
+they do not change the cost.
+
+Parameter counts: `expected_params()` below recomputes the count from the config with
+the shapes read off the Rust constructors, independently of the torch modules, and the
+script refuses to run when `sum(p.numel())` differs. For the defaults that gives
+(checked by hand from the same shapes; candle's `ParamStore::num_params` sums the
+element counts of every variable the constructors create, norm statistics are plain
+tensors and not counted):
+
+    obs_encoder (state)  19*128+128 + 128*128+128                       =    19,072
+    obs_encoder (images) 3*16*25+16 + 16*32*9+32 + 32*32*9+32 + 96*128+128 = 27,520
+    task_embedding       3*32                                           =        96
+    state_proj           6*32+32 (teacher: 134*32+32)                   =  224 (4,320)
+    context              224*256+256 + 256*256+256                      =   123,392
+    velocity             input 600*256+256, ctx_in 256*256+256, time_in 64*256+256,
+                         3 x (film_ctx 256*512+512, film_time 64*512+512,
+                              fc1 256*512+512, fc2 512*256+256), output 256*600+600
+                                                                        = 1,673,816
+    tactile_encoder      2 x (8*9+8 + 16*8*9+16 + 400*64+64) + 128*128+128 = 70,336
+
+    Baseline/State = Student/State = 1,816,600    Teacher/State  = 1,891,032
+    Baseline/Images = Student/Images = 1,825,048  Teacher/Images = 1,899,480
+
+Usage: torch_flow_expert.py [--threads 1] [--iters 100] [--modes state,images]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
+    p.add_argument("--iters", type=int, default=100, help="timed chunks per model (default 100)")
+    p.add_argument("--steps", type=int, default=10, help="Euler steps per chunk (default 10)")
+    p.add_argument(
+        "--kinds",
+        default="baseline,teacher,student",
+        help="comma-separated policy kinds (default all three)",
+    )
+    p.add_argument(
+        "--modes",
+        default="state,images",
+        help="comma-separated observation modes (default state,images, as our example)",
+    )
+    p.add_argument(
+        "--manual-layer-norm",
+        action="store_true",
+        help="layer norm from primitive ops (mean, sub, sqr, mean, sqrt, div) as ours "
+        "is written, instead of torch's fused F.layer_norm (same maths)",
+    )
+    args = p.parse_args(argv)
+    if args.threads < 1 or args.iters < 1 or args.steps < 1:
+        p.error("--threads, --iters and --steps must be at least 1")
+    return args
+
+
+ARGS = parse_args()
+# Before torch loads its OpenMP / MKL runtimes.
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = str(ARGS.threads)
+
+import torch  # noqa: E402
+import torch.nn.functional as F  # noqa: E402
+from torch import nn  # noqa: E402
+
+# ---------------------------------------------------------------------------------------
+# Configuration: ModelConfig::so101 (policy/src/config.rs) and the observation constants
+# (policy/src/observation.rs).
+
+ARM_DOF = 6
+ARMS = 2
+CHUNK_LEN = 50
+TACTILE_PADS = 2
+TAXEL_ROWS = 10
+TAXEL_COLS = 10
+TACTILE_ARM = 1
+CNN_CHANNELS = (16, 32, 32)  # obs_encoder.rs
+LN_EPS = 1e-5  # velocity_net.rs
+KINDS = {"baseline": "Baseline", "teacher": "Teacher", "student": "Student"}
+MODES = {"state": "State", "images": "Images"}
+
+
+def arm_dof_mask(left: bool, right: bool) -> list[float]:
+    return [1.0 if left else 0.0] * ARM_DOF + [1.0 if right else 0.0] * ARM_DOF
+
+
+def joint_norm(n: int) -> tuple[list[float], list[float]]:
+    mean, std = [], []
+    for j in range(n):
+        if j % ARM_DOF == ARM_DOF - 1:
+            mean.append(50.0)
+            std.append(50.0)
+        else:
+            mean.append(0.0)
+            std.append(90.0)
+    return mean, std
+
+
+@dataclass
+class ModelConfig:
+    kind: str  # "Baseline" | "Teacher" | "Student"
+    obs_mode: str  # "State" | "Images"
+    arms: int = ARMS
+    arm_dof: int = ARM_DOF
+    tactile_arm: int = TACTILE_ARM
+    action_dim: int = ARMS * ARM_DOF
+    chunk_len: int = CHUNK_LEN
+    object_dim: int = 7
+    cameras: list[str] = field(default_factory=lambda: ["top", "wrist_left", "wrist_right"])
+    image_height: int = 48
+    image_width: int = 64
+    task_masks: list[list[float]] = field(
+        default_factory=lambda: [
+            arm_dof_mask(True, True),  # egg
+            arm_dof_mask(False, True),  # jar
+            arm_dof_mask(False, True),  # waffles
+        ]
+    )
+    task_dim: int = 32
+    obs_dim: int = 128
+    proj_dim: int = 32
+    tactile_dim: int = 128
+    ctx_dim: int = 256
+    hidden_dim: int = 256
+    blocks: int = 3
+    mlp_ratio: int = 2
+    time_dim: int = 64
+    euler_steps: int = 10
+    tactile_scale_n: float = 9.0
+
+    @property
+    def uses_tactile(self) -> bool:
+        return self.kind == "Teacher"
+
+    @property
+    def state_dim(self) -> int:
+        return self.arms * self.arm_dof
+
+    @property
+    def chunk_values(self) -> int:
+        return self.chunk_len * self.action_dim
+
+
+def expected_params(cfg: ModelConfig) -> int:
+    """The parameter count from the config alone, shape by shape as the Rust
+    constructors create them (independent of the torch modules below)."""
+
+    def lin(i, o):
+        return i * o + o
+
+    def conv(ci, co, k):
+        return ci * co * k * k + co
+
+    if cfg.obs_mode == "State":
+        obs = lin(cfg.state_dim + cfg.object_dim, cfg.obs_dim) + lin(cfg.obs_dim, cfg.obs_dim)
+    else:
+        obs, cin = 0, 3
+        for i, cout in enumerate(CNN_CHANNELS):
+            obs += conv(cin, cout, 5 if i == 0 else 3)
+            cin = cout
+        obs += lin(cin * len(cfg.cameras), cfg.obs_dim)
+    task = len(cfg.task_masks) * cfg.task_dim
+    proj = lin(cfg.arm_dof + (cfg.tactile_dim if cfg.uses_tactile else 0), cfg.proj_dim)
+    ctx_in = cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim
+    context = lin(ctx_in, cfg.ctx_dim) + lin(cfg.ctx_dim, cfg.ctx_dim)
+    h, n, c, td, rh = cfg.hidden_dim, cfg.chunk_values, cfg.ctx_dim, cfg.time_dim, cfg.mlp_ratio * cfg.hidden_dim
+    block = lin(c, 2 * h) + lin(td, 2 * h) + lin(h, rh) + lin(rh, h)
+    velocity = lin(n, h) + lin(c, h) + lin(td, h) + cfg.blocks * block + lin(h, n)
+    tactile = 0
+    if cfg.uses_tactile:
+        half = cfg.tactile_dim // 2
+        h2, w2 = -(-TAXEL_ROWS // 2), -(-TAXEL_COLS // 2)
+        pad = conv(1, 8, 3) + conv(8, 16, 3) + lin(16 * h2 * w2, half)
+        tactile = TACTILE_PADS * pad + lin(half * TACTILE_PADS, cfg.tactile_dim)
+    return obs + task + proj + context + velocity + tactile
+
+
+# ---------------------------------------------------------------------------------------
+# Layers (policy/src/model/layers.rs).
+
+
+def zero_linear(in_dim: int, out_dim: int) -> nn.Linear:
+    """`linear_zero`: weight and bias start at zero (adaLN-Zero)."""
+    lin = nn.Linear(in_dim, out_dim)
+    nn.init.zeros_(lin.weight)
+    nn.init.zeros_(lin.bias)
+    return lin
+
+
+def layer_norm(x: torch.Tensor) -> torch.Tensor:
+    """Layer norm over the last dimension, no learned scale or shift."""
+    if ARGS.manual_layer_norm:
+        mean = x.mean(-1, keepdim=True)
+        xc = x - mean
+        var = xc.square().mean(-1, keepdim=True)
+        return xc / (var + LN_EPS).sqrt()
+    return F.layer_norm(x, (x.shape[-1],), eps=LN_EPS)
+
+
+class Mlp2(nn.Module):
+    """`fc2(SiLU(fc1(x)))`."""
+
+    def __init__(self, in_dim: int, hidden: int, out_dim: int):
+        super().__init__()
+        self.fc1 = nn.Linear(in_dim, hidden)
+        self.fc2 = nn.Linear(hidden, out_dim)
+
+    def forward(self, x):
+        return self.fc2(F.silu(self.fc1(x)))
+
+
+class TimeEmbedding(nn.Module):
+    """`time_embedding`: sin then cos of `2 pi t / p`, periods geometric 4e-3 .. 4.
+    Ours computes it on the host in f64 each step; here the same f64 maths in torch."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        half = dim // 2
+        min_p, max_p = 4e-3, 4.0
+        periods = [
+            min_p * (max_p / min_p) ** ((j / (half - 1)) if half > 1 else 0.0) for j in range(half)
+        ]
+        self.register_buffer(
+            "freq", torch.tensor([math.tau / p for p in periods], dtype=torch.float64), persistent=False
+        )
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:  # t: [B] f32
+        arg = t.to(torch.float64)[:, None] * self.freq[None, :]
+        return torch.cat([arg.sin(), arg.cos()], dim=1).to(torch.float32)
+
+
+# ---------------------------------------------------------------------------------------
+# Encoders (obs_encoder.rs, tactile_encoder.rs, state_proj.rs).
+
+
+class StateObsEncoder(Mlp2):
+    """`ObsEncoder::State`: MLP over [normalised state; normalised object pose]."""
+
+
+class ImageEncoder(nn.Module):
+    """conv 5x5/2 (16) -> conv 3x3/2 (32) -> conv 3x3/2 (32), SiLU after each, spatial
+    mean per camera, cameras concatenated, `fc` to obs_dim, SiLU."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        cin = 3
+        for i, cout in enumerate(CNN_CHANNELS):
+            k = 5 if i == 0 else 3
+            setattr(self, f"conv{i + 1}", nn.Conv2d(cin, cout, k, stride=2, padding=k // 2))
+            cin = cout
+        self.fc = nn.Linear(cin * len(cfg.cameras), cfg.obs_dim)
+
+    def forward(self, images):  # [B, cams, 3, H, W] in [0, 1]
+        b, nc, c, h, w = images.shape
+        x = images.reshape(b * nc, c, h, w) - 0.5
+        for conv in (self.conv1, self.conv2, self.conv3):
+            x = F.silu(conv(x))
+        feat = x.mean((2, 3)).reshape(b, -1)
+        return F.silu(self.fc(feat))
+
+
+class PadBranch(nn.Module):
+    """1x10x10 -> conv 3x3 (8) -> conv 3x3/2 (16, 5x5) -> flatten (400) -> linear, SiLU
+    after each."""
+
+    def __init__(self, out: int):
+        super().__init__()
+        h2, w2 = -(-TAXEL_ROWS // 2), -(-TAXEL_COLS // 2)
+        self.conv1 = nn.Conv2d(1, 8, 3, padding=1)
+        self.conv2 = nn.Conv2d(8, 16, 3, stride=2, padding=1)
+        self.fc = nn.Linear(16 * h2 * w2, out)
+
+    def forward(self, x):
+        x = F.silu(self.conv1(x))
+        x = F.silu(self.conv2(x))
+        return F.silu(self.fc(x.reshape(x.shape[0], -1)))
+
+
+class DualTactileEncoder(nn.Module):
+    """Two pad branches (`pad0`, `pad1`), concatenated, fused by `fuse` (no activation)."""
+
+    def __init__(self, tactile_dim: int):
+        super().__init__()
+        half = tactile_dim // 2
+        self.pads = TACTILE_PADS
+        for p in range(TACTILE_PADS):
+            setattr(self, f"pad{p}", PadBranch(half))
+        self.fuse = nn.Linear(half * TACTILE_PADS, tactile_dim)
+
+    def forward(self, maps):  # [B, 2, 10, 10], normalised
+        feats = [
+            getattr(self, f"pad{p}")(maps.narrow(1, p, 1).contiguous()) for p in range(self.pads)
+        ]
+        return self.fuse(torch.cat(feats, 1))
+
+
+class StateProjection(nn.Linear):
+    """Per-arm shared projection `W [proj, arm_dof (+ tactile)]`: `[q_arm; f]` on the
+    tactile arm and `[q_arm; 0]` on the others (teacher), `q_arm` otherwise; the arms'
+    tokens concatenated. Parameters `state_proj.{weight,bias}`."""
+
+    def __init__(self, arms, arm_dof, proj_dim, tactile_arm, tactile_dim):
+        super().__init__(arm_dof + (tactile_dim or 0), proj_dim)
+        self.arms, self.arm_dof = arms, arm_dof
+        self.tactile_arm, self.tactile_dim = tactile_arm, tactile_dim
+
+    def forward(self, q, f=None):
+        b = q.shape[0]
+        q3 = q.reshape(b, self.arms, self.arm_dof)
+        if self.tactile_dim is not None:
+            if f is None:
+                raise ValueError("the teacher's state projection needs the tactile embedding")
+            zeros = torch.zeros(b, self.tactile_dim, dtype=f.dtype)
+            f3 = torch.stack([f if a == self.tactile_arm else zeros for a in range(self.arms)], 1)
+            s = torch.cat([q3, f3], 2)
+        else:
+            s = q3
+        return super().forward(s).reshape(b, -1)
+
+
+# ---------------------------------------------------------------------------------------
+# Velocity network (velocity_net.rs).
+
+
+class Block(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        h, rh = cfg.hidden_dim, cfg.mlp_ratio * cfg.hidden_dim
+        self.film_ctx = zero_linear(cfg.ctx_dim, 2 * h)
+        self.film_time = zero_linear(cfg.time_dim, 2 * h)
+        self.fc1 = nn.Linear(h, rh)
+        self.fc2 = zero_linear(rh, h)
+
+
+class VelocityNet(nn.Module):
+    """`h = input(x_t) + ctx_in(c) + time_in(phi(t))`; per block
+    `h += fc2(SiLU(fc1(LN(h) * (1 + scale) + shift)))` with
+    `[scale; shift] = film_ctx(c) + film_time(phi(t))`; then `output(LN(h))`."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        h, n, c, td = cfg.hidden_dim, cfg.chunk_values, cfg.ctx_dim, cfg.time_dim
+        self.input = nn.Linear(n, h)
+        self.ctx_in = nn.Linear(c, h)
+        self.time_in = nn.Linear(td, h)
+        self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.blocks))
+        self.output = zero_linear(h, n)
+        self.hidden = h
+
+    def prepare(self, c):
+        """`PreparedContext`: `ctx_in(c)` and each block's `film_ctx(c)`, once per chunk."""
+        return self.ctx_in(c), [blk.film_ctx(c) for blk in self.blocks]
+
+    def forward(self, prepared, x_t, temb):
+        h_ctx, films = prepared
+        hd = self.hidden
+        h = self.input(x_t) + h_ctx + self.time_in(temb)
+        for blk, film_c in zip(self.blocks, films):
+            film = film_c + blk.film_time(temb)
+            scale = film.narrow(1, 0, hd) + 1.0
+            shift = film.narrow(1, hd, hd)
+            y = layer_norm(h) * scale + shift
+            y = blk.fc2(F.silu(blk.fc1(y)))
+            h = h + y
+        return self.output(layer_norm(h))
+
+
+# ---------------------------------------------------------------------------------------
+# The model (flow_model.rs) and the policy around it (flow_policy.rs).
+
+
+class FlowModel(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.obs_encoder = StateObsEncoder(
+            cfg.state_dim + cfg.object_dim, cfg.obs_dim, cfg.obs_dim
+        ) if cfg.obs_mode == "State" else ImageEncoder(cfg)
+        self.task_embedding = nn.Embedding(len(cfg.task_masks), cfg.task_dim)
+        self.state_proj = StateProjection(
+            cfg.arms,
+            cfg.arm_dof,
+            cfg.proj_dim,
+            cfg.tactile_arm,
+            cfg.tactile_dim if cfg.uses_tactile else None,
+        )
+        self.tactile_encoder = DualTactileEncoder(cfg.tactile_dim) if cfg.uses_tactile else None
+        ctx_in = cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim
+        self.context_mlp = Mlp2(ctx_in, cfg.ctx_dim, cfg.ctx_dim)
+        self.velocity = VelocityNet(cfg)
+        self.time_embedding = TimeEmbedding(cfg.time_dim)
+        sm, ss = joint_norm(cfg.state_dim)
+        am, ast = joint_norm(cfg.action_dim)
+        for name, vals in (
+            ("state_mean", sm),
+            ("state_std", ss),
+            ("action_mean", am),
+            ("action_std", ast),
+            ("object_mean", [0.0] * cfg.object_dim),
+            ("object_std", [1.0] * cfg.object_dim),
+        ):
+            self.register_buffer(name, torch.tensor([vals], dtype=torch.float32), persistent=False)
+
+    def named_params_as_ours(self):
+        """Parameter names as the Rust model names them (`context.*` is `context_mlp`
+        here only because `context` is the method)."""
+        for name, p in self.named_parameters():
+            yield name.replace("context_mlp.", "context.", 1), p
+
+    def context(self, obs):
+        q = (obs["state"] - self.state_mean) / self.state_std
+        if self.cfg.obs_mode == "State":
+            p = (obs["object_pose"] - self.object_mean) / self.object_std
+            obs_feat = self.obs_encoder(torch.cat([q, p], 1))
+        else:
+            obs_feat = self.obs_encoder(obs["images"])
+        task = self.task_embedding(obs["task"])
+        f = None
+        if self.tactile_encoder is not None and obs.get("tactile") is not None:
+            f = self.tactile_encoder(obs["tactile"] / self.cfg.tactile_scale_n)
+        tokens = self.state_proj(q, f)
+        return self.context_mlp(torch.cat([obs_feat, task, tokens], 1))
+
+    def sample(self, obs, noise, steps):
+        b = noise.shape[0]
+        k, a = self.cfg.chunk_len, self.cfg.action_dim
+        prepared = self.velocity.prepare(self.context(obs))
+        dt = 1.0 / steps
+        x = noise
+        for i in range(steps):
+            t = torch.full((b,), float(i * dt), dtype=torch.float32)
+            v = self.velocity(prepared, x, self.time_embedding(t))
+            x = x + v * dt
+        return x.reshape(b, k, a) * self.action_std + self.action_mean
+
+
+def frame_chw(rgb: bytes, width: int, height: int, h: int, w: int) -> torch.Tensor:
+    """`batch.rs::frame_chw`: RGB bytes -> `[3, h, w]` in [0, 1], box-filtered down
+    (adaptive average pooling is the same box filter when the sizes divide evenly, as
+    in the benchmark, where frames come at the model's resolution)."""
+    x = torch.frombuffer(bytearray(rgb), dtype=torch.uint8).reshape(height, width, 3)
+    x = x.permute(2, 0, 1).to(torch.float32)
+    if (height, width) != (h, w):
+        x = F.adaptive_avg_pool2d(x, (h, w))
+    return x / 255.0
+
+
+class FlowPolicy:
+    """`FlowPolicy::act`: one chunk per call, noise from a seeded generator."""
+
+    def __init__(self, model: FlowModel, seed: int = 0):
+        self.model = model
+        self.gen = torch.Generator().manual_seed(seed)
+        self.euler_steps = model.cfg.euler_steps
+
+    def obs_tensors(self, o):
+        """`ObsTensors::from_observations` for one observation."""
+        cfg = self.model.cfg
+        if len(o["joint_state"]) != cfg.state_dim or o["task_index"] >= len(cfg.task_masks):
+            raise ValueError("bad observation")
+        t = {
+            "state": torch.tensor([o["joint_state"]], dtype=torch.float32),
+            "task": torch.tensor([o["task_index"]], dtype=torch.long),
+        }
+        if cfg.obs_mode == "State":
+            t["object_pose"] = torch.tensor([o["object_pose"]], dtype=torch.float32)
+        else:
+            frames = {f["camera"]: f for f in o["images"]}
+            t["images"] = torch.stack(
+                [
+                    frame_chw(frames[c]["rgb"], frames[c]["width"], frames[c]["height"],
+                              cfg.image_height, cfg.image_width)
+                    for c in cfg.cameras
+                ]
+            )[None]
+        if cfg.uses_tactile:
+            t["tactile"] = torch.tensor([o["tactile"]], dtype=torch.float32)
+        return t
+
+    def act(self, o) -> list[float]:
+        cfg = self.model.cfg
+        if cfg.uses_tactile and o.get("tactile") is None:
+            raise ValueError("observation.tactile missing")
+        obs = self.obs_tensors(o)
+        noise = torch.randn(1, cfg.chunk_values, generator=self.gen)
+        chunk = self.model.sample(obs, noise, self.euler_steps)[0]  # [K, A]
+        mask = torch.tensor(cfg.task_masks[o["task_index"]])
+        if len(o["joint_state"]) == cfg.action_dim:
+            chunk = torch.where(mask == 0.0, obs["state"], chunk)
+        return chunk.reshape(-1).tolist()
+
+
+def synthetic_observation(cfg: ModelConfig):
+    """`bench.rs::synthetic_observation`: arms at zero, grippers at 50, an object pose,
+    mid-grey frames at the model's resolution, a light 1.5 N touch, task 0."""
+    js = [50.0 if j % cfg.arm_dof == cfg.arm_dof - 1 else 0.0 for j in range(cfg.state_dim)]
+    pose = [0.0] * cfg.object_dim
+    if cfg.object_dim > 3:
+        pose[3] = 1.0
+    images = None
+    if cfg.obs_mode == "Images":
+        images = [
+            {"camera": c, "width": cfg.image_width, "height": cfg.image_height,
+             "rgb": bytes([128]) * (cfg.image_width * cfg.image_height * 3)}
+            for c in cfg.cameras
+        ]
+    return {
+        "joint_state": js,
+        "object_pose": pose,
+        "images": images,
+        "tactile": [[[1.5] * TAXEL_COLS for _ in range(TAXEL_ROWS)] for _ in range(TACTILE_PADS)],
+        "task_index": 0,
+    }
+
+
+def time_policy(policy: FlowPolicy, obs, iters: int):
+    """`bench.rs::time_policy`: clamp(iters, 3, 20) warm-up calls, then `iters` timed."""
+    for _ in range(min(max(iters, 3), 20)):
+        policy.act(obs)
+    ms = []
+    for _ in range(iters):
+        t0 = time.perf_counter()
+        policy.act(obs)
+        ms.append((time.perf_counter() - t0) * 1e3)
+    ms.sort()
+    n = len(ms)
+    median = ms[n // 2] if n % 2 == 1 else 0.5 * (ms[n // 2 - 1] + ms[n // 2])
+    return median, ms[0], sum(ms) / n
+
+
+def main():
+    torch.set_num_threads(ARGS.threads)
+    try:
+        torch.set_num_interop_threads(ARGS.threads)
+    except RuntimeError:
+        pass
+    torch.manual_seed(0)
+    kinds = [KINDS[k.strip().lower()] for k in ARGS.kinds.split(",") if k.strip()]
+    modes = [MODES[m.strip().lower()] for m in ARGS.modes.split(",") if m.strip()]
+    print(f"threads: {torch.get_num_threads()}")
+    print(
+        f"torch {torch.__version__} (eager, CPU, inference_mode, float32"
+        f"{', manual layer norm' if ARGS.manual_layer_norm else ''})"
+    )
+    sys.stdout.flush()
+    with torch.inference_mode():
+        for kind in kinds:
+            for mode in modes:
+                cfg = ModelConfig(kind, mode, euler_steps=ARGS.steps)
+                model = FlowModel(cfg).eval()
+                n = sum(p.numel() for _, p in model.named_params_as_ours())
+                want = expected_params(cfg)
+                if n != want:
+                    sys.exit(f"{kind}/{mode}: {n} parameters in torch, {want} from the config")
+                policy = FlowPolicy(model, seed=0)
+                med, lo, mean = time_policy(policy, synthetic_observation(cfg), ARGS.iters)
+                print(
+                    f"{kind}/{mode}: {n} parameters, {med:.2f} ms median "
+                    f"({lo:.2f} min, {mean:.2f} mean) per chunk",
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()
