@@ -72,7 +72,9 @@ pub fn teacher_targets(
         (b, cfg.chunk_values()),
         teacher.device(),
     )?;
-    teacher.sample(obs, &noise, cfg.euler_steps)
+    // constants for the student: without `detach` every Stage 3 step would
+    // back-propagate through the teacher's whole sampling graph
+    Ok(teacher.sample(obs, &noise, cfg.euler_steps)?.detach())
 }
 
 /// Cached Stage 1 targets: a safetensors file with `teacher_actions` `[N, K, A]`
@@ -110,7 +112,7 @@ impl TeacherTargets {
         }
         Ok(Self {
             sample_index,
-            actions: Tensor::cat(&acts, 0)?,
+            actions: Tensor::cat(&acts, 0)?.detach(),
         })
     }
 

@@ -248,13 +248,15 @@ impl FlowModel {
                 format!("shape {:?}, expected [{b}, {}]", noise.dims(), k * a),
             ));
         }
-        let ctx = self.prepare(&self.context(obs)?)?;
+        // sampling is never differentiated: detaching drops each step's graph, so
+        // memory stays at one step's activations (the weights are tracked variables)
+        let ctx = self.prepare(&self.context(obs)?.detach())?;
         let dt = 1.0 / steps as f64;
-        let mut x = noise.clone();
+        let mut x = noise.detach();
         for i in 0..steps {
             let t = vec![(i as f64 * dt) as f32; b];
             let v = self.velocity(&ctx, &x, &t)?;
-            x = (x + (v * dt)?)?;
+            x = (x + (v * dt)?)?.detach();
         }
         self.denormalize_actions(&x.reshape((b, k, a))?)
     }

@@ -166,6 +166,12 @@ fn stage1_targets_cache_round_trip_and_errors_name_the_tensor() {
     let batch = random_batch(&cfg, 5, 21);
     let targets = teacher_targets(&teacher, &batch.obs, &mut SeededRng::new(3)).unwrap();
     assert_eq!(targets.dims(), &[5, cfg.chunk_len, cfg.action_dim]);
+    // constants for Stage 3: no graph back into the teacher's weights (a tracked
+    // target made every student step back-propagate through the teacher's sampling)
+    assert!(
+        !targets.track_op(),
+        "Stage 1 targets carry no gradient graph"
+    );
     // the same seed reproduces them
     let again = teacher_targets(&teacher, &batch.obs, &mut SeededRng::new(3)).unwrap();
     assert_eq!(
