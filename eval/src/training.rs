@@ -481,14 +481,14 @@ pub fn train(
         } else {
             trainer.train_step(&b, None).map_err(perr)?
         };
-        let val_loss = match &val_batch {
-            Some(vb) if stats.step % opts.val_every.max(1) == 0 || stats.step == opts.steps => {
-                Some(trainer.eval_loss(vb, opts.seed).map_err(perr)?)
-            }
-            _ => None,
-        };
-        csv.write(&stats, val_loss).map_err(perr)?;
-        on_step(&stats, val_loss);
+        log_step(
+            &trainer,
+            &stats,
+            val_batch.as_ref(),
+            opts,
+            &mut csv,
+            on_step,
+        )?;
         if stats.step % opts.save_every.max(1) == 0 || stats.step == opts.steps {
             trainer.save(out).map_err(perr)?;
         }
@@ -497,6 +497,29 @@ pub fn train(
         trainer.save(out).map_err(perr)?;
     }
     Ok(trainer)
+}
+
+/// After a step: the validation loss when due (every `val_every` steps and at the
+/// last), the loss-curve row, and the caller's callback.
+fn log_step(
+    trainer: &Trainer,
+    stats: &StepStats,
+    val_batch: Option<&Batch>,
+    opts: &TrainOptions,
+    csv: &mut LossCsv,
+    on_step: &mut dyn FnMut(&StepStats, Option<f32>),
+) -> Result<(), DatasetError> {
+    let val_loss = match val_batch {
+        Some(vb)
+            if stats.step.is_multiple_of(opts.val_every.max(1)) || stats.step == opts.steps =>
+        {
+            Some(trainer.eval_loss(vb, opts.seed).map_err(perr)?)
+        }
+        _ => None,
+    };
+    csv.write(stats, val_loss).map_err(perr)?;
+    on_step(stats, val_loss);
+    Ok(())
 }
 
 fn train_config(opts: &TrainOptions) -> TrainConfig {
@@ -659,14 +682,14 @@ pub fn distill(
             .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
             .map_err(perr)?;
         let stats = trainer.distill_step(&b, &ta, alpha_d).map_err(perr)?;
-        let val_loss = match &val_batch {
-            Some(vb) if stats.step % opts.val_every.max(1) == 0 || stats.step == opts.steps => {
-                Some(trainer.eval_loss(vb, opts.seed).map_err(perr)?)
-            }
-            _ => None,
-        };
-        csv.write(&stats, val_loss).map_err(perr)?;
-        on_step(&stats, val_loss);
+        log_step(
+            &trainer,
+            &stats,
+            val_batch.as_ref(),
+            opts,
+            &mut csv,
+            on_step,
+        )?;
         if stats.step % opts.save_every.max(1) == 0 {
             trainer.save(out).map_err(perr)?;
         }

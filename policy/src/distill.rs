@@ -82,9 +82,11 @@ pub fn teacher_targets(
 #[derive(Debug, Clone)]
 pub struct TeacherTargets {
     /// Data set sample index of each row.
-    pub sample_index: Vec<u32>,
+    sample_index: Vec<u32>,
     /// Teacher chunks `[N, K, A]`.
-    pub actions: Tensor,
+    actions: Tensor,
+    /// Row of each sample index (built once: Stage 3 selects a batch every step).
+    rows: HashMap<u32, u32>,
 }
 
 /// Tensor names in a teacher-target cache.
@@ -93,6 +95,25 @@ pub const TARGETS_ACTIONS: &str = "teacher_actions";
 pub const TARGETS_INDEX: &str = "sample_index";
 
 impl TeacherTargets {
+    fn new(sample_index: Vec<u32>, actions: Tensor) -> Self {
+        let rows = (0u32..).zip(&sample_index).map(|(r, &s)| (s, r)).collect();
+        Self {
+            sample_index,
+            actions,
+            rows,
+        }
+    }
+
+    /// Data set sample index of each row.
+    pub fn sample_index(&self) -> &[u32] {
+        &self.sample_index
+    }
+
+    /// Teacher chunks `[N, K, A]` (raw units).
+    pub fn actions(&self) -> &Tensor {
+        &self.actions
+    }
+
     /// Stacks per-batch targets (in order) with their sample indices.
     pub fn from_batches(parts: &[(Vec<u32>, Tensor)]) -> Result<Self> {
         let mut sample_index = Vec::new();
@@ -110,10 +131,7 @@ impl TeacherTargets {
         if acts.is_empty() {
             return Err(PolicyError::bad_input("teacher_targets", "no batch"));
         }
-        Ok(Self {
-            sample_index,
-            actions: Tensor::cat(&acts, 0)?.detach(),
-        })
+        Ok(Self::new(sample_index, Tensor::cat(&acts, 0)?.detach()))
     }
 
     /// Rows held.
@@ -129,16 +147,10 @@ impl TeacherTargets {
     /// The rows of data set samples `indices`, `[len, K, A]` (errors name a sample
     /// the cache lacks).
     pub fn select(&self, indices: &[u32]) -> Result<Tensor> {
-        let pos: HashMap<u32, usize> = self
-            .sample_index
-            .iter()
-            .enumerate()
-            .map(|(i, &s)| (s, i))
-            .collect();
         let rows = indices
             .iter()
             .map(|s| {
-                pos.get(s).map(|&i| i as u32).ok_or_else(|| {
+                self.rows.get(s).copied().ok_or_else(|| {
                     PolicyError::bad_input(
                         format!("sample_index {s}"),
                         "not in the teacher-target cache",
@@ -197,10 +209,7 @@ impl TeacherTargets {
                 found: actions.dims().to_vec(),
             });
         }
-        Ok(Self {
-            sample_index: index.to_vec1::<u32>()?,
-            actions: actions.clone(),
-        })
+        Ok(Self::new(index.to_vec1::<u32>()?, actions.clone()))
     }
 }
 

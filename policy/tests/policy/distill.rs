@@ -184,7 +184,7 @@ fn stage1_targets_cache_round_trip_and_errors_name_the_tensor() {
     let path = dir.path().join("teacher_targets.safetensors");
     cache.save(&path).unwrap();
     let loaded = TeacherTargets::load(&path, cfg.chunk_len, cfg.action_dim).unwrap();
-    assert_eq!(loaded.sample_index, vec![10, 11, 12, 13, 14]);
+    assert_eq!(loaded.sample_index(), [10, 11, 12, 13, 14]);
     let picked = loaded.select(&[13, 10]).unwrap().to_vec3::<f32>().unwrap();
     let all = targets.to_vec3::<f32>().unwrap();
     assert_eq!(picked, vec![all[3].clone(), all[0].clone()]);
