@@ -56,8 +56,8 @@ pub struct GenerateArgs {
 #[derive(Args)]
 pub struct RewardArgs {
     /// The dataset (LeRobot v3 with `observation.tactile`).
-    #[arg(long)]
-    pub dataset: PathBuf,
+    #[arg(long, required_unless_present = "print_config")]
+    pub dataset: Option<PathBuf>,
     /// Reward configuration (see `haptic-twin reward --print-config`).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -300,13 +300,16 @@ pub fn run_reward(a: &RewardArgs) -> Result<()> {
         }
         None => RewardConfig::default(),
     };
-    let ds = Dataset::open(&a.dataset)?;
+    let Some(dataset) = &a.dataset else {
+        bail!("reward needs --dataset DIR (or --print-config)");
+    };
+    let ds = Dataset::open(dataset)?;
     let out = rewards::reward_dataset(&ds, &cfg)?;
     if a.json {
         say!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "dataset": a.dataset,
+                "dataset": dataset,
                 "calibration": out.calibration,
                 "summary": out.summary,
             }))?

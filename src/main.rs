@@ -131,6 +131,39 @@ enum TactileAction {
         #[arg(long)]
         json: bool,
     },
+    /// Draw a dataset frame's two tactile maps as a PNG (colour bar in newtons, CoP).
+    Show {
+        /// A LeRobot v3 dataset with `observation.tactile`.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Episode index.
+        #[arg(long)]
+        episode: usize,
+        /// Frame index within the episode.
+        #[arg(long, conflicts_with = "at")]
+        frame: Option<usize>,
+        /// `grasp` (mid-grasp: the middle of the longest stretch in which both pads
+        /// register) or `peak` (the largest summed reading). Default: grasp.
+        #[arg(long)]
+        at: Option<String>,
+        /// Top of the colour scale (N); the Rerun view's is the sensor's 9 N.
+        #[arg(long, default_value_t = 9.0)]
+        full_scale: f32,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// How often loaded pads register, per task and episode kind, and how the tactile
+    /// reward separates over-squeeze and flags slip.
+    Stats {
+        /// One of haptic-twin's datasets (outcome metadata and pad forces).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Reward configuration (default: the built-in one).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -225,6 +258,42 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     json,
                 },
         } => tactile_probe(&shape, force, offset, seed, json)?,
+        Command::Tactile {
+            action:
+                TactileAction::Show {
+                    dataset,
+                    episode,
+                    frame,
+                    at,
+                    full_scale,
+                    output,
+                },
+        } => tactile_show(&dataset, episode, frame, at.as_deref(), full_scale, &output)?,
+        Command::Tactile {
+            action:
+                TactileAction::Stats {
+                    dataset,
+                    config,
+                    json,
+                },
+        } => {
+            let cfg = match &config {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    haptic_eval::reward::RewardConfig::from_toml_str(&text)
+                        .with_context(|| format!("{}", p.display()))?
+                }
+                None => haptic_eval::reward::RewardConfig::default(),
+            };
+            let ds = haptic_eval::dataset::Dataset::open(&dataset)?;
+            let r = haptic_eval::dataset::touch::measure(&ds, &cfg)?;
+            if json {
+                say!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                say!("{}", haptic_eval::dataset::touch::table(&r));
+            }
+        }
         Command::Rollout {
             scenario,
             expert,
@@ -295,6 +364,49 @@ fn run(cli: Cli) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn tactile_show(
+    dataset: &std::path::Path,
+    episode: usize,
+    frame: Option<usize>,
+    at: Option<&str>,
+    full_scale: f32,
+    output: &std::path::Path,
+) -> Result<()> {
+    use haptic_eval::tactile_view::{self, FramePick};
+    if !(full_scale > 0.0 && full_scale.is_finite()) {
+        anyhow::bail!("--full-scale {full_scale} must be a positive number of newtons");
+    }
+    let pick = match (frame, at) {
+        (Some(f), _) => FramePick::Index(f),
+        (None, Some(a)) => a.parse().map_err(anyhow::Error::msg)?,
+        (None, None) => FramePick::Grasp,
+    };
+    let ds = haptic_eval::dataset::Dataset::open(dataset)?;
+    let maps = tactile_view::episode_maps(&ds, episode)?;
+    let f = tactile_view::pick_frame(&maps, pick).ok_or_else(|| match pick {
+        FramePick::Index(i) => anyhow::anyhow!(
+            "episode {episode} has {} frames: no frame {i}",
+            maps.len()
+        ),
+        _ => anyhow::anyhow!(
+            "episode {episode}: no frame in which both pads register, so no --at {}",
+            at.unwrap_or("grasp")
+        ),
+    })?;
+    let fps = ds.info().fps().max(1.0);
+    let title = format!(
+        "{} episode {episode}, frame {f} (t = {:.2} s)",
+        dataset
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        f as f64 / fps
+    );
+    tactile_view::write_png(&maps[f], &title, full_scale, output)?;
+    eprintln!("wrote {} (episode {episode}, frame {f})", output.display());
+    Ok(())
+}
+
 fn tactile_probe(
     shape: &str,
     force: f64,
@@ -329,7 +441,7 @@ fn tactile_probe(
             "applied_n": force,
             "solver_normal_n": frame.normal_force[0],
             "cop": cop,
-            "floor_n": cfg.floor_n,
+            "activation_n": cfg.activation_n,
             "saturation_n": cfg.saturation_n,
         });
         say!("{}", serde_json::to_string_pretty(&v)?);
@@ -353,9 +465,9 @@ fn tactile_probe(
             say!("  {}", cells.join(" "));
         }
         say!(
-            "sum of readings {:.3} N (taxels under the {} N floor read 0); elastomer load {:.3} N; solver normal force {:.3} N",
+            "sum of readings {:.3} N (taxels under the {} N turn-on threshold read 0); skin load {:.3} N; solver normal force {:.3} N",
             frame.reading_sum(0),
-            cfg.floor_n,
+            cfg.activation_n,
             frame.load_sum(0),
             frame.normal_force[0]
         );

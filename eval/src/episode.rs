@@ -44,7 +44,7 @@ pub struct FrameRecord {
     pub state: [f32; BIMANUAL_DOF],
     /// Servo targets applied for this tick, same layout.
     pub action: [f32; BIMANUAL_DOF],
-    /// Latest 120 Hz tactile readings (N per taxel; 1 N floor, 9 N saturation).
+    /// Latest 120 Hz tactile readings (N per taxel; turn-on threshold, 9 N saturation).
     pub tactile: TactileMaps,
     /// The same sample's raw taxel loads (N per taxel; they sum to the solver force).
     pub tactile_load: TactileMaps,
@@ -234,6 +234,13 @@ impl Episode {
                 seed,
                 ..TactileConfig::default()
             },
+        )?
+        .with_surfaces(
+            &twin,
+            &objects
+                .iter()
+                .filter_map(|o| o.surface.map(|s| (o.name.clone(), s)))
+                .collect::<Vec<_>>(),
         )?;
         let mut damage = vec![];
         for o in &objects {

@@ -13,6 +13,7 @@ pub mod grasp;
 pub mod rerun_log;
 pub mod reward;
 pub mod scenario;
+pub mod tactile_view;
 pub mod training;
 pub mod units;
 

@@ -36,6 +36,9 @@ pub struct Scenario {
     pub randomize: Randomize,
     /// The scripted expert's settings.
     pub expert: ExpertSpec,
+    /// Robot settings of the rig (servo configuration).
+    #[serde(default)]
+    pub robot: RobotSettings,
     /// Where the file was read from.
     #[serde(skip)]
     pub path: PathBuf,
@@ -102,6 +105,24 @@ pub struct ExpertSpec {
     /// flat ones).
     #[serde(default)]
     pub approach: Approach,
+}
+
+/// Settings of the rig's servos that LeRobot's set-up writes (not the hardware).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSettings {
+    /// Share of the gripper servo's stall torque in use, (0, 1]: LeRobot's SO-101
+    /// set-up writes 50 % (29.4 N a finger on the parallel gripper; 1.0 is the servo's
+    /// full 58.8 N).
+    pub gripper_torque_limit: f64,
+}
+
+impl Default for RobotSettings {
+    fn default() -> Self {
+        RobotSettings {
+            gripper_torque_limit: haptic_sim::robot::LEROBOT_GRIPPER_TORQUE_LIMIT,
+        }
+    }
 }
 
 /// The expert's approach direction.
@@ -216,6 +237,12 @@ impl Scenario {
                 ));
             }
         }
+        let l = self.robot.gripper_torque_limit;
+        if !(l > 0.0 && l <= 1.0) {
+            return Err(format!(
+                "key `robot.gripper_torque_limit`: {l} is out of range (allowed: 0 < limit <= 1)"
+            ));
+        }
         let e = &self.expert;
         if !(e.grasp_height_m > 0.005 && e.grasp_height_m < 0.2) {
             return Err(format!(
@@ -266,6 +293,9 @@ impl Scenario {
     pub fn scene_spec(&self) -> SceneSpec {
         let mut spec = SceneSpec::paper().with_objects(self.objects.clone());
         spec.fixtures = self.fixtures.clone();
+        for arm in &mut spec.arms {
+            arm.gripper_torque_limit = self.robot.gripper_torque_limit;
+        }
         spec
     }
 }

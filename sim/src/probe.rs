@@ -52,6 +52,11 @@ pub const PAD_SIZE: [f64; 3] = [0.003, 0.022, 0.022];
 /// 58 g is an egg, the lightest object the pads squeeze.
 pub const PROBE_MASS: f64 = 0.058;
 
+/// Largest force (N) the probe presses with: the pad's slide reaches its 2.5 mm
+/// compression stop at 2.5 mm x 40 kN/m = 100 N, past which the indenter presses on the
+/// stop rather than the skin (and no gripper of the rig squeezes harder than 58.8 N).
+pub const MAX_FORCE_N: f64 = 100.0;
+
 /// Time (s) over which [`Probe::press`] ramps the force up.
 pub const RAMP_S: f64 = 0.3;
 
@@ -222,10 +227,18 @@ impl Probe {
     /// Sets the pressing force (N, downwards) and the indenter's target position on
     /// the pad (m; x along the columns, y towards row 0, from the pad centre).
     pub fn set(&mut self, force_n: f64, offset: [f64; 2]) -> Result<()> {
-        if !(force_n >= 0.0 && force_n.is_finite()) || offset.iter().any(|v| !v.is_finite()) {
+        if !(force_n >= 0.0 && force_n <= MAX_FORCE_N) {
             return Err(SimError::Invalid {
-                what: "probe".into(),
-                message: format!("force {force_n} N must be >= 0 and the offset {offset:?} finite"),
+                what: "probe force".into(),
+                message: format!(
+                    "{force_n} N is outside [0, {MAX_FORCE_N}] N (the pad's slide bottoms out at {MAX_FORCE_N} N)"
+                ),
+            });
+        }
+        if offset.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Invalid {
+                what: "probe offset".into(),
+                message: format!("{offset:?} must be finite"),
             });
         }
         // world x is the face's column axis... see `grid_to_world`
@@ -274,7 +287,19 @@ impl Probe {
             p.run(p.twin.timestep());
         }
         p.run(0.3);
-        Ok(p.tactile.measure(&mut p.twin))
+        let frame = p.tactile.measure(&mut p.twin);
+        // at rest the solver's normal force balances the set force; if it does not,
+        // the indenter did not settle on the pad (it slid off or went unstable)
+        let solved = frame.normal_force[0];
+        if !((solved - force_n).abs() <= 0.05 * force_n + 0.01) {
+            return Err(SimError::Invalid {
+                what: "probe".into(),
+                message: format!(
+                    "{shape:?} at {offset:?} m did not settle under {force_n} N: the solver's normal force on the pad is {solved:.3} N"
+                ),
+            });
+        }
+        Ok(frame)
     }
 }
 

@@ -48,7 +48,15 @@ pub struct ArmSpec {
     pub base_pos: [f64; 3],
     /// Base frame rotation about world z (rad).
     pub base_yaw: f64,
+    /// Share of the servo's stall torque the gripper may use, in (0, 1]. LeRobot's
+    /// SO-101 set-up writes 50 % to the gripper servo's torque limit
+    /// (`shared/facts/so101.md`), so the parallel gripper squeezes with at most
+    /// 0.5 x 58.8 = 29.4 N a finger.
+    pub gripper_torque_limit: f64,
 }
+
+/// LeRobot's torque limit on SO-101 gripper servos (share of stall torque).
+pub const LEROBOT_GRIPPER_TORQUE_LIMIT: f64 = 0.5;
 
 /// Distance between the two arms' base frames (m). No spacing is published for a
 /// bimanual SO-101 pair: 0.36 m leaves a shared workspace in front of both arms
@@ -71,6 +79,7 @@ impl ArmSpec {
             gripper: GripperDrive::Direct,
             base_pos: [0.0, ARM_SPACING / 2.0, BASE_HEIGHT_OFFSET],
             base_yaw: 0.0,
+            gripper_torque_limit: LEROBOT_GRIPPER_TORQUE_LIMIT,
         }
     }
 
@@ -85,6 +94,7 @@ impl ArmSpec {
             },
             base_pos: [0.0, -ARM_SPACING / 2.0, BASE_HEIGHT_OFFSET],
             base_yaw: 0.0,
+            gripper_torque_limit: LEROBOT_GRIPPER_TORQUE_LIMIT,
         }
     }
 
@@ -510,7 +520,11 @@ fn actuator_element(spec: &ArmSpec, joint: &urdf_rs::Joint) -> Element {
         Some(r) => (1.0 / r, joint.limit.effort * r),
         None => (1.0, joint.limit.effort),
     };
-    let torque = torque.min(spec.servo.stall_torque());
+    let mut torque = torque.min(spec.servo.stall_torque());
+    if joint.name == "gripper" {
+        // the servo's software torque limit (LeRobot's set-up), see ArmSpec
+        torque *= spec.gripper_torque_limit;
+    }
     Element::new("position")
         .attr("name", &name)
         .attr("joint", &name)

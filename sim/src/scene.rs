@@ -65,6 +65,10 @@ pub struct ObjectSpec {
     /// How it breaks or deforms (none: it is rigid and unbreakable).
     #[serde(default)]
     pub damage: Option<crate::damage::DamageModel>,
+    /// Surface texture the tactile skin feels (none: smooth). Sensing only: MuJoCo's
+    /// contacts see the smooth shape.
+    #[serde(default)]
+    pub surface: Option<crate::tactile::SurfaceRelief>,
 }
 
 fn default_friction() -> f64 {
@@ -366,6 +370,12 @@ impl ObjectSpec {
         }
         if let Some(d) = &self.damage {
             d.validate().map_err(|e| bad(e.to_string()))?;
+        }
+        if let Some(r) = &self.surface {
+            r.validate().map_err(bad)?;
+            if !matches!(self.shape, Shape::Box { .. }) {
+                return Err(bad("a surface grid is defined on box faces only".into()));
+            }
         }
         Ok(())
     }

@@ -25,6 +25,7 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
         rgba: [0.9, 0.9, 0.8, 1.0],
         fixed: false,
         damage: None,
+        surface: None,
     }
 }
 
@@ -34,6 +35,11 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
 /// each step.
 fn squeeze(shape: Shape, model: DamageModel, until: f64) -> (DamageState, Vec<f64>) {
     let mut spec = SceneSpec::paper();
+    // the damage models are checked over the servo's whole force range, past
+    // LeRobot's 50 % torque limit
+    for arm in &mut spec.arms {
+        arm.gripper_torque_limit = 1.0;
+    }
     spec.gravity = [0.0; 3];
     let probe = Twin::new(&spec).unwrap();
     let tool = [0.25, -0.15, 0.06];

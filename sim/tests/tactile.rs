@@ -1,5 +1,5 @@
-//! The fingertip pads: force balance, localisation, shape response, floor and
-//! saturation, slip, a balanced grasp and the 120 Hz sampling.
+//! The fingertip pads: force balance, localisation, shape response, turn-on
+//! threshold and saturation, slip, a balanced grasp and the 120 Hz sampling.
 
 use haptic_sim::kinematics::ToolTarget;
 use haptic_sim::probe::{Probe, ProbeShape};
@@ -116,50 +116,59 @@ fn shapes_flat_face_spreads_sphere_is_compact_edge_is_a_line() {
 }
 
 #[test]
-fn floor_and_saturation() {
-    // a light touch: the pad carries load but no taxel reaches the 1 N floor
-    let light = Probe::press(
-        ProbeShape::Sphere,
-        0.5,
-        [0.0, 0.0],
-        TactileConfig::default(),
-    )
-    .unwrap();
-    assert!(light.load_sum(0) > 0.45);
+fn threshold_and_saturation() {
+    let cfg = TactileConfig::default();
+    // a touch lighter than one taxel's turn-on threshold: load, but no reading
+    let light = Probe::press(ProbeShape::Sphere, 0.03, [0.0, 0.0], cfg.clone()).unwrap();
+    assert!(light.load_sum(0) > 0.025, "load {}", light.load_sum(0));
     assert!(
         light.pads[0].iter().flatten().all(|v| *v == 0.0),
-        "under the floor must read 0"
+        "under the threshold must read 0"
     );
-    // a hard press: loads far above 9 N per taxel, readings clamp at 9 N
-    let hard = Probe::press(
-        ProbeShape::Sphere,
-        250.0,
-        [0.0, 0.0],
-        TactileConfig::default(),
-    )
-    .unwrap();
+    // an ordinary 8 N press registers on several taxels, none over 9 N
+    let ordinary = Probe::press(ProbeShape::Sphere, 8.0, [0.0, 0.0], cfg.clone()).unwrap();
+    let on = ordinary.pads[0].iter().flatten().filter(|v| **v > 0.0).count();
+    assert!(on >= 4, "an 8 N sphere registers on {on} taxels");
+    // the skin spreads even a 100 N sphere press below 9 N a taxel
+    let hard = Probe::press(ProbeShape::Sphere, 100.0, [0.0, 0.0], cfg.clone()).unwrap();
     let peak_load = hard.load[0].iter().flatten().fold(0.0f32, |a, v| a.max(*v));
+    assert!(peak_load < 9.0, "peak load {peak_load}");
+    // with a 2 N saturation the same press clamps, exactly at saturation
+    let low = TactileConfig {
+        saturation_n: 2.0,
+        ..cfg.clone()
+    };
+    let hard = Probe::press(ProbeShape::Sphere, 100.0, [0.0, 0.0], low).unwrap();
     let peak_read = hard.pads[0].iter().flatten().fold(0.0f32, |a, v| a.max(*v));
-    assert!(
-        peak_load > 10.0,
-        "test needs overload, peak load {peak_load}"
-    );
-    assert_eq!(peak_read, 9.0, "saturated taxels read exactly 9 N");
+    assert!(peak_load > 3.0, "test needs overload, peak load {peak_load}");
+    assert_eq!(peak_read, 2.0, "saturated taxels read exactly the saturation");
+    let on = cfg.activation_n as f32;
     assert!(
         hard.pads
             .iter()
             .flatten()
             .flatten()
-            .all(|v| *v <= 9.0 && (*v == 0.0 || *v >= 1.0))
+            .all(|v| *v <= 2.0 && (*v == 0.0 || *v >= on))
     );
     // dead taxels read 0 even under load
     let cfg = TactileConfig {
-        dead_taxels: vec![[0, 4, 4], [0, 5, 5]],
+        dead_taxels: vec![[0, 4, 4], [0, 4, 5]],
         ..TactileConfig::default()
     };
-    let dead = Probe::press(ProbeShape::Sphere, 250.0, [0.0, 0.0], cfg).unwrap();
-    assert_eq!((dead.pads[0][4][4], dead.pads[0][5][5]), (0.0, 0.0));
-    assert!(dead.load[0][4][4] > 1.0);
+    let dead = Probe::press(ProbeShape::Edge, 100.0, [0.0, 0.0], cfg).unwrap();
+    assert_eq!((dead.pads[0][4][4], dead.pads[0][4][5]), (0.0, 0.0));
+    assert!(dead.load[0][4][4] + dead.load[0][4][5] > 1.0);
+}
+
+#[test]
+fn probe_refuses_forces_it_cannot_apply() {
+    for f in [-1.0, f64::NAN, f64::INFINITY, 1e9, 101.0] {
+        let e = Probe::press(ProbeShape::Sphere, f, [0.0, 0.0], quiet())
+            .err()
+            .unwrap_or_else(|| panic!("{f} N accepted"))
+            .to_string();
+        assert!(e.contains("probe force") && e.contains("100"), "{f}: {e}");
+    }
 }
 
 #[test]
@@ -270,6 +279,7 @@ fn a_held_50_g_box_loads_both_pads_alike() {
         rgba: [0.2, 0.5, 0.9, 1.0],
         fixed: false,
         damage: None,
+        surface: None,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut tac = TactileArray::new(&twin, TactileConfig::default()).unwrap();

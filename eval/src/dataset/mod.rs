@@ -31,6 +31,7 @@ pub mod merge;
 pub mod reader;
 pub mod rewards;
 pub mod stats;
+pub mod touch;
 pub mod writer;
 
 use std::path::{Path, PathBuf};

@@ -70,6 +70,9 @@ pub fn batch(columns: Vec<(String, ArrayRef)>) -> Result<RecordBatch, DatasetErr
     .map_err(|e| DatasetError::Arrow(e.to_string()))
 }
 
+/// `meta/info.json` key recording the tactile sensor's parameters.
+pub const TACTILE_SENSOR_KEY: &str = "tactile_sensor";
+
 impl DatasetWriter {
     /// Starts a new dataset at `root` with these features (the folder may exist but
     /// must not hold a dataset).
@@ -85,9 +88,21 @@ impl DatasetWriter {
             )));
         }
         std::fs::create_dir_all(root).map_err(|e| DatasetError::io(root, e))?;
+        let mut info = Info::new(fps, ROBOT_TYPE, features);
+        // the sensor model the tactile columns were made with (each episode draws its
+        // noise from its own seed)
+        let sensor = haptic_sim::tactile::TactileConfig::default();
+        info.extra.insert(
+            TACTILE_SENSOR_KEY.into(),
+            serde_json::json!({
+                "table": "assets/sensors/tactile_pad.toml",
+                "parameters": sensor,
+                "seed": "the episode's seed",
+            }),
+        );
         let w = DatasetWriter {
             root: root.to_path_buf(),
-            info: Info::new(fps, ROBOT_TYPE, features),
+            info,
             tasks: vec![],
             episodes: vec![],
         };

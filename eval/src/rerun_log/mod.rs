@@ -45,7 +45,7 @@
 //! per entity for the whole episode, so logging stays a small fraction of a rollout.
 
 pub mod blueprint;
-pub mod colormap;
+pub use crate::tactile_view::colormap;
 pub mod episode;
 pub mod geometry;
 pub mod inspect;

@@ -9,41 +9,54 @@
 //! queries). MuJoCo's evaluation of the two skins costs about 11 µs per 120 Hz sample,
 //! which alone put the pads over their 15% budget, so for primitive counterparts
 //! (box, sphere, capsule, cylinder, ellipsoid, plane: every object of the tasks) the
-//! same signed distances are computed here at the same vertices; the native sensor is
-//! evaluated, on the sampling step only, when a mesh touches a pad. The taxel vertices sit 1 mm in front
-//! of the collision face ([`REACH`], the elastomer's reach); four more vertices 1 mm
-//! behind the face's corners give the mesh the volume MuJoCo needs and are ignored.
+//! same distances come from `parry3d`'s point queries at the same vertices; the native
+//! sensor is evaluated, on the sampling step only, when a mesh touches a pad. The
+//! taxel vertices sit 1 mm in front of the collision face ([`REACH`], how far the skin
+//! feels a body); four more vertices 1 mm behind the face's corners give the mesh the
+//! volume MuJoCo needs and are ignored.
 //!
 //! Pad 0 is `right_finger_a_pad` (on the gripper body's +x side), pad 1 is
 //! `right_finger_b_pad` (−x side). Each pad rides on a stiff spring along its normal
-//! (the elastomer, [`PAD_STIFFNESS`]), so grip force grows smoothly as the fingers
+//! (the pad's backing and mount, [`PAD_STIFFNESS`]), so grip force grows smoothly as the fingers
 //! close past contact. Each map is the pad **as seen from the grasped object**:
 //! row 0 is the proximal edge (towards the palm), row 9 the fingertip edge; column 0
 //! is on the viewer's left. The same holds for both pads, so a centred grasp gives two
 //! maps that look alike. For the reward, pad 0 is side L and pad 1 side R.
 //!
-//! # Force model (elastomer)
-//! Taxel depth is geometry, not force. A real skin spreads load: its pressure image is
-//! wider than the geometric patch. Per frame and pad:
-//! 1. `d_ij` = depth (m) by which a touching body reaches past taxel `(i, j)`, from
-//!    the native sensor (the pad's penetration plus the reach, less the local gap);
-//! 2. `s = G * d`: the depth image convolved with a Gaussian kernel of σ = 0.8 taxel
-//!    pitch (5×5 support), the elastomer's load spreading;
-//! 3. `load_ij = F · s_ij / Σ s`, with F the normal contact force MuJoCo's solver put
-//!    on that pad geom: the taxel loads sum to the solved force by construction. When
-//!    the solver reports force but no taxel is penetrated (a touch between taxels), F
-//!    is splatted bilinearly at the contact points instead.
+//! # Force model (the skin)
+//! Taxel gaps are geometry, not force. Per frame and pad (every parameter and its
+//! source: `assets/sensors/tactile_pad.toml`, [`TactileConfig`]):
+//! 1. `g_ij` = gap (m) between taxel `(i, j)`'s spot on the skin and the touching body
+//!    (`gap`: `parry3d` point queries for primitives, plus the body's
+//!    [`SurfaceRelief`]; MuJoCo's native sensor for meshes), negative where it presses in;
+//! 2. the skin, a Winkler foundation (`skin`): `p_ij = k (δ − g_ij)⁺` with `δ` solved
+//!    so the taxels carry F, the normal contact force MuJoCo's solver put on that pad
+//!    geom: the patch grows with force (a line along the jar, an ellipse under the
+//!    egg, the ridges of the waffle grid). When the solver reports force but no taxel
+//!    is within reach (a touch beside the grid), F is splatted bilinearly at the
+//!    contact points instead;
+//! 3. crosstalk: the loads convolved with a Gaussian (5×5 support), scaled back so the
+//!    taxel loads sum to F exactly.
 //!
-//! # Transducer (the paper's sensor)
-//! `reading_ij = load_ij + noise`, noise ~ N(0, (0.02·load + 0.05 N)²) from a seeded
-//! generator; readings under the 1 N floor are 0, over 9 N they saturate at 9 N; dead
-//! taxels read 0. Frames are sampled at 120 Hz whatever the physics timestep: a frame
-//! is taken at the first physics step at or after each sample time, and if a step
-//! spans several sample times the same state is held for each.
+//! # Transducer (a piezoresistive taxel)
+//! `reading_ij = load_ij + noise`, noise ~ N(0, (noise_rel·load + noise_abs)²) from a
+//! seeded generator; a reading under the turn-on threshold is 0, over the saturation
+//! (9 N) it is 9 N; dead taxels read 0. Frames are sampled at 120 Hz whatever the
+//! physics timestep: a frame is taken at the first physics step at or after each
+//! sample time, and if a step spans several sample times the same state is held for
+//! each.
 //!
-//! [`TactileFrame::pads`] holds the readings (N), [`TactileFrame::load`] the elastomer
+//! [`TactileFrame::pads`] holds the readings (N), [`TactileFrame::load`] the skin's
 //! loads before the transducer (N; they sum to the solved force), and
-//! [`TactileFrame::normalized`] the `[0, 1]` maps (reading / 9 N).
+//! [`TactileFrame::normalized`] the `[0, 1]` maps (reading / saturation).
+
+mod config;
+mod gap;
+mod skin;
+
+pub use config::{SENSOR_TABLE, TactileConfig};
+pub use gap::SurfaceRelief;
+use gap::GeomQuery;
 
 use mujoco_rs::prelude::*;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -68,7 +81,7 @@ pub const SKIN_VERTICES: usize = ROWS * COLS + 4;
 /// One pad's map: `[row][column]`.
 pub type PadMap = [[f32; COLS]; ROWS];
 
-/// One pad's taxel depths (m): `[row][column]`.
+/// One value (m) per taxel of a pad: depths or gaps, `[row][column]`.
 pub type DepthMap = [[f64; COLS]; ROWS];
 
 /// The right gripper's pad links, pad 0 then pad 1.
@@ -203,85 +216,6 @@ pub fn skin_pose(pad_xyz: [f64; 3], pad_rpy: [f64; 3], pad_size: [f64; 3]) -> ([
     (skin.translation.vector.into(), [q.w, q.i, q.j, q.k])
 }
 
-/// The sensor's settings.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TactileConfig {
-    /// Sampling rate (Hz).
-    pub rate_hz: f64,
-    /// Smallest reading a taxel reports (N); below it reads 0.
-    pub floor_n: f64,
-    /// Largest reading a taxel reports (N).
-    pub saturation_n: f64,
-    /// Noise standard deviation relative to the load.
-    pub noise_rel: f64,
-    /// Noise standard deviation floor (N).
-    pub noise_abs_n: f64,
-    /// Seed of the noise generator.
-    pub seed: u64,
-    /// Taxels that always read 0: `[pad, row, column]`.
-    pub dead_taxels: Vec<[usize; 3]>,
-    /// Load spreading of the elastomer: Gaussian σ in taxel pitches.
-    pub spread_sigma_taxels: f64,
-}
-
-impl Default for TactileConfig {
-    fn default() -> Self {
-        TactileConfig {
-            rate_hz: SAMPLE_HZ,
-            floor_n: 1.0,
-            saturation_n: 9.0,
-            noise_rel: 0.02,
-            noise_abs_n: 0.05,
-            seed: 0,
-            dead_taxels: vec![],
-            spread_sigma_taxels: 0.8,
-        }
-    }
-}
-
-impl TactileConfig {
-    /// Checks every value; the error names the field and the allowed range.
-    pub fn validate(&self) -> Result<()> {
-        let bad = |field: &str, message: String| SimError::Invalid {
-            what: format!("tactile.{field}"),
-            message,
-        };
-        if !(self.rate_hz > 0.0 && self.rate_hz <= 10_000.0) {
-            return Err(bad(
-                "rate_hz",
-                format!("{} is outside (0, 10000]", self.rate_hz),
-            ));
-        }
-        if !(self.floor_n >= 0.0 && self.floor_n < self.saturation_n) {
-            return Err(bad(
-                "floor_n",
-                format!("{} must be >= 0 and below saturation_n", self.floor_n),
-            ));
-        }
-        if !(self.noise_rel >= 0.0 && self.noise_abs_n >= 0.0) {
-            return Err(bad("noise_rel", "noise must be >= 0".into()));
-        }
-        if !(self.spread_sigma_taxels > 0.0 && self.spread_sigma_taxels <= 5.0) {
-            return Err(bad(
-                "spread_sigma_taxels",
-                format!("{} is outside (0, 5]", self.spread_sigma_taxels),
-            ));
-        }
-        if let Some(d) = self
-            .dead_taxels
-            .iter()
-            .find(|d| d[0] > 1 || d[1] >= ROWS || d[2] >= COLS)
-        {
-            return Err(bad(
-                "dead_taxels",
-                format!("{d:?} is not [pad 0..1, row 0..9, column 0..9]"),
-            ));
-        }
-        Ok(())
-    }
-}
-
 /// One 120 Hz sample of both pads.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TactileFrame {
@@ -340,22 +274,59 @@ impl TactileFrame {
     }
 }
 
-/// Depth (m) by which the geoms `others` reach past each of a pad's taxels, from our
-/// own signed-distance queries (as the native sensor: minus the signed distance of
-/// the taxel to the body). `None` when one of them is not a primitive.
-fn primitive_depths(twin: &Twin, pad: &PadHandle, others: &[usize]) -> Option<[[f64; COLS]; ROWS]> {
-    if !others.iter().all(|g| is_primitive(twin, *g)) {
-        return None;
+/// Gap (m) between each of a pad's taxels (its spot on the undeformed skin, the
+/// collision face) and the nearest of the geoms `others`, along the face's normal, from
+/// `parry3d` ray casts, with each geom's surface relief added: negative where the body
+/// presses into the pad, infinite where no body is within [`REACH`]. `None` when one of
+/// them is not a primitive.
+fn primitive_gaps(
+    twin: &Twin,
+    pad: &PadHandle,
+    others: &[usize],
+    surfaces: &[(usize, SurfaceRelief)],
+) -> Option<DepthMap> {
+    let queries = geom_queries(twin, others, surfaces)?;
+    let world = taxels_in_world(twin, pad);
+    let n = face_normal(&world);
+    let mut gaps = [[f64::INFINITY; COLS]; ROWS];
+    for (i, row) in gaps.iter_mut().enumerate() {
+        for (j, gap) in row.iter_mut().enumerate() {
+            // the taxel vertex sits REACH in front of the face
+            let x = (Vector3::from(world[i * COLS + j]) - n * REACH).into();
+            for q in &queries {
+                if let Some(g) = q.gap_along(x, &n, REACH) {
+                    *gap = gap.min(g);
+                }
+            }
+        }
     }
+    Some(gaps)
+}
+
+fn geom_queries(
+    twin: &Twin,
+    others: &[usize],
+    surfaces: &[(usize, SurfaceRelief)],
+) -> Option<Vec<GeomQuery>> {
+    others
+        .iter()
+        .map(|g| {
+            let relief = surfaces.iter().find(|(s, _)| s == g).map(|(_, r)| *r);
+            GeomQuery::new(twin, *g, relief)
+        })
+        .collect()
+}
+
+/// Depth (m) by which the geoms `others` reach past each taxel vertex, as MuJoCo's
+/// native sensor computes it: minus the signed distance (parry's point projections).
+fn primitive_depths(twin: &Twin, pad: &PadHandle, others: &[usize]) -> Option<DepthMap> {
+    let queries = geom_queries(twin, others, &[])?;
     let world = taxels_in_world(twin, pad);
     let mut depth = [[0.0f64; COLS]; ROWS];
     for (i, row) in depth.iter_mut().enumerate() {
         for (j, d) in row.iter_mut().enumerate() {
-            let x = world[i * COLS + j];
-            for g in others {
-                if let Some(s) = primitive_sdf(twin, *g, x) {
-                    *d = d.max(-s);
-                }
+            for q in &queries {
+                *d = d.max(-q.signed_distance(world[i * COLS + j]).0);
             }
         }
     }
@@ -398,55 +369,6 @@ fn counterparts(twin: &Twin, pad: usize) -> Vec<usize> {
         }
     }
     out
-}
-
-/// Whether our own distance queries cover geom `g` (see [`primitive_sdf`]).
-fn is_primitive(twin: &Twin, g: usize) -> bool {
-    primitive_sdf(twin, g, [0.0; 3]).is_some()
-}
-
-/// Signed distance (m, negative inside) from world point `x` to geom `g`, for the
-/// primitive shapes; `None` for meshes, height fields and SDF plugins (the native
-/// sensor covers those). The ellipsoid's is the usual first-order estimate, exact on
-/// its surface.
-fn primitive_sdf(twin: &Twin, g: usize, x: [f64; 3]) -> Option<f64> {
-    let m = twin.model();
-    let d = twin.data();
-    let size = m.geom_size()[g];
-    let pos = Vector3::from(d.geom_xpos()[g]);
-    let rot = Matrix3::from_row_slice(&d.geom_xmat()[g]);
-    let p = rot.transpose() * (Vector3::from(x) - pos);
-    let kind = m.geom_type()[g];
-    Some(match kind {
-        MjtGeomBase::mjGEOM_PLANE => p.z,
-        MjtGeomBase::mjGEOM_SPHERE => p.norm() - size[0],
-        MjtGeomBase::mjGEOM_CAPSULE => {
-            let z = p.z.clamp(-size[1], size[1]);
-            (p - Vector3::new(0.0, 0.0, z)).norm() - size[0]
-        }
-        MjtGeomBase::mjGEOM_CYLINDER => {
-            let (r, h) = (
-                (p.x * p.x + p.y * p.y).sqrt() - size[0],
-                p.z.abs() - size[1],
-            );
-            r.max(h).min(0.0) + (r.max(0.0).powi(2) + h.max(0.0).powi(2)).sqrt()
-        }
-        MjtGeomBase::mjGEOM_BOX => {
-            let q = p.abs() - Vector3::from(size);
-            q.map(|v| v.max(0.0)).norm() + q.x.max(q.y).max(q.z).min(0.0)
-        }
-        MjtGeomBase::mjGEOM_ELLIPSOID => {
-            let r = Vector3::from(size);
-            let k0 = p.component_div(&r).norm();
-            let k1 = p.component_div(&r.component_mul(&r)).norm();
-            if k1 < 1e-12 {
-                -r.min()
-            } else {
-                k0 * (k0 - 1.0) / k1
-            }
-        }
-        _ => return None,
-    })
 }
 
 /// Convolves a map with the 5-tap kernel along rows and then columns (zero outside).
@@ -623,6 +545,8 @@ pub struct TactileArray {
     native_reads: u64,
     /// Wall time spent sensing (not stepping), s.
     sensing_s: f64,
+    /// Surface relief of object geoms, by geom id.
+    surfaces: Vec<(usize, SurfaceRelief)>,
 }
 
 impl TactileArray {
@@ -671,7 +595,22 @@ impl TactileArray {
             kernel,
             native_reads: 0,
             sensing_s: 0.0,
+            surfaces: vec![],
         })
+    }
+
+    /// Gives the skin the surface relief of these geoms (by name), which the
+    /// scenario's objects declare (`surface`).
+    pub fn with_surfaces(mut self, twin: &Twin, surfaces: &[(String, SurfaceRelief)]) -> Result<Self> {
+        for (name, relief) in surfaces {
+            relief.validate().map_err(|message| SimError::Invalid {
+                what: format!("object `{name}`"),
+                message,
+            })?;
+            let g = object_id(twin.model(), MjtObjBase::mjOBJ_GEOM, name)?;
+            self.surfaces.push((g, *relief));
+        }
+        Ok(self)
     }
 
     pub fn config(&self) -> &TactileConfig {
@@ -734,7 +673,7 @@ impl TactileArray {
         self.pads.iter().any(|p| {
             counterparts(twin, p.geom)
                 .iter()
-                .any(|g| !is_primitive(twin, *g))
+                .any(|g| !GeomQuery::covers(twin, *g))
         })
     }
 
@@ -780,28 +719,32 @@ impl TactileArray {
                 }
             }
             frame.normal_force[p] = force;
-            // depth at each taxel: our signed-distance queries for primitive
-            // counterparts, MuJoCo's native sensor for anything else
-            let mut depth = [[0.0f64; COLS]; ROWS];
-            if let Some(d) = primitive_depths(twin, pad, &others) {
-                depth = d;
-            } else {
-                self.native_reads += 1;
-                for (i, row) in depth.iter_mut().enumerate() {
-                    for (j, d) in row.iter_mut().enumerate() {
-                        *d = native[pad.adr + i * COLS + j].max(0.0);
-                    }
+            // gap at each taxel: our point queries for primitive counterparts,
+            // MuJoCo's native sensor for anything else (it sees gaps within REACH)
+            let gaps = match primitive_gaps(twin, pad, &others, &self.surfaces) {
+                Some(g) => g,
+                None => {
+                    self.native_reads += 1;
+                    std::array::from_fn(|i| {
+                        std::array::from_fn(|j| {
+                            let d = native[pad.adr + i * COLS + j];
+                            if d > 0.0 { REACH - d } else { f64::INFINITY }
+                        })
+                    })
                 }
-            }
-            frame.slip[p] = self.slip_map(twin, pad, &depth, strongest);
+            };
             if !(force > 0.0) {
                 continue;
             }
-            // elastomer spreading (a separable Gaussian: rows, then columns), then
-            // scale to the solved force
-            let spread = separable_blur(&depth, &self.kernel);
+            // the skin: Winkler pressures carrying the solved force, then crosstalk,
+            // then scaled back to the solved force; a touch that reaches no taxel
+            // (between or beside them) is splatted at its contact points
+            let kt = self.cfg.taxel_stiffness();
+            let mut spread = match skin::winkler_loads(&gaps, force, kt, REACH) {
+                Some(l) => separable_blur(&l, &self.kernel),
+                None => [[0.0; COLS]; ROWS],
+            };
             let mut total: f64 = spread.iter().flatten().sum();
-            let mut spread = spread;
             if !(total > 0.0) {
                 spread = self.splat(twin, pad, &points);
                 total = spread.iter().flatten().sum();
@@ -813,9 +756,10 @@ impl TactileArray {
                     }
                 }
             }
+            frame.slip[p] = self.slip_map(twin, pad, &frame.load[p], strongest);
         }
-        // the transducer: noise, floor, saturation, dead taxels (unloaded taxels read 0
-        // and draw no noise)
+        // the transducer: turn-on threshold, noise, saturation, dead taxels (unloaded
+        // taxels read 0 and draw no noise)
         let noisy = self.cfg.noise_rel > 0.0 || self.cfg.noise_abs_n > 0.0;
         for p in 0..2 {
             if !(frame.normal_force[p] > 0.0) {
@@ -828,9 +772,9 @@ impl TactileArray {
                         continue;
                     }
                     let sigma = self.cfg.noise_rel * load + self.cfg.noise_abs_n;
-                    // a load more than 5 sigma under the floor reads 0 whatever the noise
-                    // (the chance of noise lifting it over is under 3e-7): no draw
-                    if load + 5.0 * sigma < self.cfg.floor_n {
+                    // a load more than 5 sigma under the threshold reads 0 whatever the
+                    // noise (the chance of noise lifting it over is under 3e-7): no draw
+                    if load + 5.0 * sigma < self.cfg.activation_n {
                         continue;
                     }
                     let value = if noisy {
@@ -838,7 +782,7 @@ impl TactileArray {
                     } else {
                         load
                     };
-                    let r = if value < self.cfg.floor_n {
+                    let r = if value < self.cfg.activation_n {
                         0.0
                     } else {
                         value.min(self.cfg.saturation_n)
@@ -861,7 +805,7 @@ impl TactileArray {
         &self,
         twin: &Twin,
         pad: &PadHandle,
-        depth: &[[f64; COLS]; ROWS],
+        load: &PadMap,
         strongest: Option<(usize, f64)>,
     ) -> PadMap {
         let mut out = [[0.0f32; COLS]; ROWS];
@@ -884,9 +828,9 @@ impl TactileArray {
         let (wb, vb, pb) = vel(other_body);
         let world = taxels_in_world(twin, pad);
         let normal = face_normal(&world);
-        for (i, row) in depth.iter().enumerate() {
-            for (j, d) in row.iter().enumerate() {
-                if *d > 0.0 {
+        for (i, row) in load.iter().enumerate() {
+            for (j, l) in row.iter().enumerate() {
+                if *l > 0.0 {
                     let x = Vector3::from(world[i * COLS + j]);
                     let rel = (vb + wb.cross(&(x - pb))) - (va + wa.cross(&(x - pa)));
                     let tangential = rel - normal * rel.dot(&normal);

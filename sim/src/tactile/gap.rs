@@ -1,0 +1,301 @@
+//! How far each taxel is from the body touching its pad: signed distances from
+//! `parry3d`'s point projections (primitive shapes), plus the body's surface relief.
+//!
+//! The queries run in the geom's own frame on shapes built from MuJoCo's `geom_size`,
+//! so nothing is cached between frames. MuJoCo's ellipsoid has no parry shape: for it
+//! the signed distance is the usual first-order estimate, exact on the surface and
+//! along the axes, a close estimate over the skin's 1 mm reach elsewhere.
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Matrix3, Point3, Vector3};
+use parry3d_f64::query::{PointQuery, Ray, RayCast};
+use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace};
+
+use crate::twin::Twin;
+
+/// Texture of an object's surface as the skin feels it (it changes no physics: MuJoCo's
+/// contact sees the smooth shape). Set per object in the scenario files (`surface`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SurfaceRelief {
+    /// A waffle grid on every face of a box: raised ridges `ridge_m` wide every
+    /// `pitch_m` along both face axes, around square pockets `depth_m` deep.
+    Grid {
+        pitch_m: f64,
+        ridge_m: f64,
+        depth_m: f64,
+    },
+}
+
+impl SurfaceRelief {
+    /// Checks the sizes; the message names the field.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        match *self {
+            SurfaceRelief::Grid {
+                pitch_m,
+                ridge_m,
+                depth_m,
+            } => {
+                if !(pitch_m > 0.0 && pitch_m < 0.1) {
+                    return Err(format!("surface.pitch_m {pitch_m} is outside (0, 0.1)"));
+                }
+                if !(ridge_m > 0.0 && ridge_m < pitch_m) {
+                    return Err(format!(
+                        "surface.ridge_m {ridge_m} must be in (0, pitch_m = {pitch_m})"
+                    ));
+                }
+                if !(depth_m >= 0.0 && depth_m < 0.01) {
+                    return Err(format!("surface.depth_m {depth_m} is outside [0, 0.01)"));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// How much deeper (m) the surface lies at `q`, a point on the box of half sizes
+    /// `half` in its own frame: 0 on a ridge, `depth_m` in a pocket.
+    fn recess(&self, q: &Vector3<f64>, half: &Vector3<f64>) -> f64 {
+        match *self {
+            SurfaceRelief::Grid {
+                pitch_m,
+                ridge_m,
+                depth_m,
+            } => {
+                // the face is the axis the point lies furthest out along, relative to size
+                let n = (0..3)
+                    .max_by(|a, b| (q[*a].abs() / half[*a]).total_cmp(&(q[*b].abs() / half[*b])))
+                    .unwrap_or(0);
+                let on_ridge = |u: f64| (u / pitch_m).rem_euclid(1.0) * pitch_m < ridge_m;
+                let (u, v) = ((n + 1) % 3, (n + 2) % 3);
+                // cells start at the face's corner, so the grid is the same on every copy
+                let (cu, cv) = (q[u] + half[u], q[v] + half[v]);
+                if on_ridge(cu) || on_ridge(cv) {
+                    0.0
+                } else {
+                    depth_m
+                }
+            }
+        }
+    }
+}
+
+/// One geom's shape for the queries, in its own frame.
+enum Query {
+    Box(Cuboid),
+    Sphere(Ball),
+    Capsule(Capsule),
+    /// parry's cylinders stand along y, MuJoCo's along z: points are swapped y ↔ z.
+    Cylinder(Cylinder),
+    Plane(HalfSpace),
+    Ellipsoid(Vector3<f64>),
+}
+
+/// A geom ready for signed-distance queries: shape, pose, relief.
+pub(super) struct GeomQuery {
+    query: Query,
+    pos: Vector3<f64>,
+    rot: Matrix3<f64>,
+    relief: Option<SurfaceRelief>,
+}
+
+impl GeomQuery {
+    /// The query for geom `g`; `None` for shapes our queries do not cover (meshes,
+    /// height fields, SDF plugins: the native sensor covers those).
+    pub(super) fn new(twin: &Twin, g: usize, relief: Option<SurfaceRelief>) -> Option<Self> {
+        let m = twin.model();
+        let d = twin.data();
+        let s = m.geom_size()[g];
+        let query = match m.geom_type()[g] {
+            MjtGeomBase::mjGEOM_PLANE => Query::Plane(HalfSpace::new(Vector3::z_axis())),
+            MjtGeomBase::mjGEOM_SPHERE => Query::Sphere(Ball::new(s[0])),
+            MjtGeomBase::mjGEOM_CAPSULE => Query::Capsule(Capsule::new_z(s[1], s[0])),
+            MjtGeomBase::mjGEOM_CYLINDER => Query::Cylinder(Cylinder::new(s[1], s[0])),
+            MjtGeomBase::mjGEOM_BOX => Query::Box(Cuboid::new(Vector3::from(s))),
+            MjtGeomBase::mjGEOM_ELLIPSOID => Query::Ellipsoid(Vector3::from(s)),
+            _ => return None,
+        };
+        Some(GeomQuery {
+            query,
+            pos: Vector3::from(d.geom_xpos()[g]),
+            rot: Matrix3::from_row_slice(&d.geom_xmat()[g]),
+            relief,
+        })
+    }
+
+    /// Whether geom `g` is a shape these queries cover.
+    pub(super) fn covers(twin: &Twin, g: usize) -> bool {
+        matches!(
+            twin.model().geom_type()[g],
+            MjtGeomBase::mjGEOM_PLANE
+                | MjtGeomBase::mjGEOM_SPHERE
+                | MjtGeomBase::mjGEOM_CAPSULE
+                | MjtGeomBase::mjGEOM_CYLINDER
+                | MjtGeomBase::mjGEOM_BOX
+                | MjtGeomBase::mjGEOM_ELLIPSOID
+        )
+    }
+
+    /// Gap (m) from world point `x` on the skin to the body along the skin's outward
+    /// normal `n`: how far the skin there would have to move out to touch it (negative
+    /// when `x` is inside the body, down to `-BACK`), with the relief's recess at the
+    /// point hit added; `None` when the body is not within `reach` (m) of `x`.
+    pub(super) fn gap_along(&self, x: [f64; 3], n: &Vector3<f64>, reach: f64) -> Option<f64> {
+        let rt = self.rot.transpose();
+        let d = rt * n;
+        let o = rt * (Vector3::from(x) - self.pos) - d * BACK;
+        let max = BACK + reach;
+        let cast = |shape: &dyn RayCast, o: Vector3<f64>, d: Vector3<f64>| {
+            shape.cast_local_ray(&Ray::new(o.into(), d), max, true)
+        };
+        let toi = match &self.query {
+            Query::Box(b) => cast(b, o, d),
+            Query::Sphere(b) => cast(b, o, d),
+            Query::Capsule(c) => cast(c, o, d),
+            Query::Cylinder(c) => cast(c, Vector3::new(o.x, o.z, o.y), Vector3::new(d.x, d.z, d.y)),
+            Query::Plane(h) => cast(h, o, d),
+            Query::Ellipsoid(r) => ray_ellipsoid(&o, &d, r, max),
+        }?;
+        let recess = match (&self.relief, &self.query) {
+            (Some(relief), Query::Box(b)) => relief.recess(&(o + d * toi), &b.half_extents),
+            _ => 0.0,
+        };
+        Some(toi - BACK + recess)
+    }
+
+    /// Signed distance (m, negative inside) from world point `x` to the smooth
+    /// surface, and how much deeper the relief lies where `x` projects.
+    pub(super) fn signed_distance(&self, x: [f64; 3]) -> (f64, f64) {
+        let p = self.rot.transpose() * (Vector3::from(x) - self.pos);
+        let project = |shape: &dyn PointQuery, p: Point3<f64>| {
+            let proj = shape.project_local_point(&p, false);
+            let d = (proj.point - p).norm();
+            (if proj.is_inside { -d } else { d }, proj.point.coords)
+        };
+        let (d, q) = match &self.query {
+            Query::Box(b) => project(b, p.into()),
+            Query::Sphere(b) => project(b, p.into()),
+            Query::Capsule(c) => project(c, p.into()),
+            Query::Cylinder(c) => {
+                let (d, q) = project(c, Point3::new(p.x, p.z, p.y));
+                (d, Vector3::new(q.x, q.z, q.y))
+            }
+            Query::Plane(h) => project(h, p.into()),
+            Query::Ellipsoid(r) => (ellipsoid_distance(&p, r), p),
+        };
+        let recess = match (&self.relief, &self.query) {
+            (Some(relief), Query::Box(b)) => relief.recess(&q, &b.half_extents),
+            _ => 0.0,
+        };
+        (d, recess)
+    }
+}
+
+/// How far behind the skin (m) the gap rays start: the pad's 3 mm thickness, past any
+/// penetration MuJoCo's soft contacts allow.
+const BACK: f64 = 0.003;
+
+/// First hit (m along the unit direction `d`, 0 if `o` is inside) of a ray from `o`
+/// on the ellipsoid of radii `r`, within `max`.
+fn ray_ellipsoid(o: &Vector3<f64>, d: &Vector3<f64>, r: &Vector3<f64>, max: f64) -> Option<f64> {
+    // in the frame scaled to the unit sphere: |o' + t d'|² = 1
+    let (o, d) = (o.component_div(r), d.component_div(r));
+    let (a, b, c) = (d.dot(&d), 2.0 * o.dot(&d), o.dot(&o) - 1.0);
+    if c <= 0.0 {
+        return Some(0.0);
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc < 0.0 {
+        return None;
+    }
+    let t = (-b - disc.sqrt()) / (2.0 * a);
+    (t >= 0.0 && t <= max).then_some(t)
+}
+
+/// First-order signed distance to an ellipsoid of radii `r` (exact on the surface).
+fn ellipsoid_distance(p: &Vector3<f64>, r: &Vector3<f64>) -> f64 {
+    let k0 = p.component_div(r).norm();
+    let k1 = p.component_div(&r.component_mul(r)).norm();
+    if k1 < 1e-12 {
+        -r.min()
+    } else {
+        k0 * (k0 - 1.0) / k1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_relief_has_ridges_and_pockets() {
+        let g = SurfaceRelief::Grid {
+            pitch_m: 0.004,
+            ridge_m: 0.0015,
+            depth_m: 0.0003,
+        };
+        let half = Vector3::new(0.01, 0.02, 0.03);
+        // on the +x face: u = y, v = z measured from the face's corner
+        let at = |y: f64, z: f64| g.recess(&Vector3::new(0.01, y - 0.02, z - 0.03), &half);
+        assert_eq!(at(0.001, 0.001), 0.0); // both on ridges
+        assert_eq!(at(0.001, 0.003), 0.0); // a ridge along z
+        assert_eq!(at(0.003, 0.003), 0.0003); // a pocket
+        assert_eq!(at(0.0041, 0.0030), 0.0); // next ridge
+        assert!(g.validate().is_ok());
+        let bad = SurfaceRelief::Grid {
+            pitch_m: 0.004,
+            ridge_m: 0.005,
+            depth_m: 0.0003,
+        };
+        assert!(bad.validate().unwrap_err().contains("ridge_m"));
+    }
+
+    #[test]
+    fn gaps_along_the_normal_match_the_geometry() {
+        let at = |query: Query| GeomQuery {
+            query,
+            pos: Vector3::zeros(),
+            rot: Matrix3::identity(),
+            relief: None,
+        };
+        let up = Vector3::z();
+        // the skin below a sphere of radius 1 cm centred at the origin, facing up
+        let ball = at(Query::Sphere(Ball::new(0.01)));
+        let g = ball.gap_along([0.0, 0.0, -0.0105], &up, 0.001).unwrap();
+        assert!((g - 0.0005).abs() < 1e-12, "{g}");
+        let x = 0.004;
+        let g = ball.gap_along([x, 0.0, -0.0098], &up, 0.001).unwrap();
+        let expect = 0.0098 - (0.01f64 * 0.01 - x * x).sqrt();
+        assert!((g - expect).abs() < 1e-12, "{g} vs {expect}");
+        assert!(ball.gap_along([0.0, 0.0, -0.012], &up, 0.001).is_none(), "out of reach");
+        // pressed in 0.2 mm: negative gap
+        let g = ball.gap_along([0.0, 0.0, -0.0098], &up, 0.001).unwrap();
+        assert!((g + 0.0002).abs() < 1e-12, "{g}");
+        // a box face: the same gap everywhere under it, whatever the side faces do
+        let b = at(Query::Box(Cuboid::new(Vector3::new(0.006, 0.006, 0.006))));
+        for x in [0.0, 0.003, 0.0055] {
+            let g = b.gap_along([x, 0.0, -0.0058], &up, 0.001).unwrap();
+            assert!((g + 0.0002).abs() < 1e-12, "{x}: {g}");
+        }
+        // the cylinder (MuJoCo's axis is z): side-on, the gap follows the circle
+        let c = at(Query::Cylinder(Cylinder::new(0.04, 0.0325)));
+        let side = Vector3::x();
+        let g = c.gap_along([-0.033, 0.004, 0.01], &side, 0.002).unwrap();
+        let expect = 0.033 - (0.0325f64 * 0.0325 - 0.004 * 0.004).sqrt();
+        // (parry's cylinder cast is iterative: within a nanometre)
+        assert!((g - expect).abs() < 1e-9, "{g} vs {expect}");
+        // the ellipsoid's ray hit is exact
+        let e = at(Query::Ellipsoid(Vector3::new(0.029, 0.022, 0.022)));
+        let g = e.gap_along([0.0, 0.0, -0.0225], &up, 0.001).unwrap();
+        assert!((g - 0.0005).abs() < 1e-12, "{g}");
+    }
+
+    #[test]
+    fn ellipsoid_estimate_is_close_near_the_surface() {
+        let r = Vector3::new(0.029, 0.022, 0.022);
+        // along an axis the estimate is exact
+        let d = ellipsoid_distance(&Vector3::new(0.0, 0.0225, 0.0), &r);
+        assert!((d - 0.0005).abs() < 1e-9, "{d}");
+        let d = ellipsoid_distance(&Vector3::new(0.0, 0.0, 0.021), &r);
+        assert!((d + 0.001).abs() < 1e-9, "{d}");
+    }
+}
