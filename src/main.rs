@@ -384,10 +384,9 @@ fn tactile_show(
     let ds = haptic_eval::dataset::Dataset::open(dataset)?;
     let maps = tactile_view::episode_maps(&ds, episode)?;
     let f = tactile_view::pick_frame(&maps, pick).ok_or_else(|| match pick {
-        FramePick::Index(i) => anyhow::anyhow!(
-            "episode {episode} has {} frames: no frame {i}",
-            maps.len()
-        ),
+        FramePick::Index(i) => {
+            anyhow::anyhow!("episode {episode} has {} frames: no frame {i}", maps.len())
+        }
         _ => anyhow::anyhow!(
             "episode {episode}: no frame in which both pads register, so no --at {}",
             at.unwrap_or("grasp")

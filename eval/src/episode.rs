@@ -129,6 +129,7 @@ impl EpisodeRecord {
             success: outcome.success,
             drop: outcome.drop,
             damage: outcome.damage,
+            injected_fault: false,
         }
     }
 }

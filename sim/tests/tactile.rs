@@ -127,7 +127,11 @@ fn threshold_and_saturation() {
     );
     // an ordinary 8 N press registers on several taxels, none over 9 N
     let ordinary = Probe::press(ProbeShape::Sphere, 8.0, [0.0, 0.0], cfg.clone()).unwrap();
-    let on = ordinary.pads[0].iter().flatten().filter(|v| **v > 0.0).count();
+    let on = ordinary.pads[0]
+        .iter()
+        .flatten()
+        .filter(|v| **v > 0.0)
+        .count();
     assert!(on >= 4, "an 8 N sphere registers on {on} taxels");
     // the skin spreads even a 100 N sphere press below 9 N a taxel
     let hard = Probe::press(ProbeShape::Sphere, 100.0, [0.0, 0.0], cfg.clone()).unwrap();
@@ -140,8 +144,14 @@ fn threshold_and_saturation() {
     };
     let hard = Probe::press(ProbeShape::Sphere, 100.0, [0.0, 0.0], low).unwrap();
     let peak_read = hard.pads[0].iter().flatten().fold(0.0f32, |a, v| a.max(*v));
-    assert!(peak_load > 3.0, "test needs overload, peak load {peak_load}");
-    assert_eq!(peak_read, 2.0, "saturated taxels read exactly the saturation");
+    assert!(
+        peak_load > 3.0,
+        "test needs overload, peak load {peak_load}"
+    );
+    assert_eq!(
+        peak_read, 2.0,
+        "saturated taxels read exactly the saturation"
+    );
     let on = cfg.activation_n as f32;
     assert!(
         hard.pads

@@ -89,6 +89,7 @@ pub fn reward_inputs(ds: &Dataset, lead: f32) -> Result<Vec<EpisodeInput>, Datas
             success: o.success,
             drop: o.drop,
             damage: o.damage,
+            injected_fault: !o.fault.is_empty() && o.fault != "none",
         });
     }
     Ok(out)

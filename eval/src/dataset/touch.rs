@@ -122,7 +122,9 @@ pub fn measure(ds: &Dataset, cfg: &RewardConfig) -> Result<TouchReport, DatasetE
         let frames = ds.episode(k, Some(&[TACTILE, TACTILE_FORCE]))?;
         let maps = frames.rows_f32(TACTILE, 200)?;
         let forces = frames.rows_f32(TACTILE_FORCE, 2)?;
-        let a = acc.entry((o.scenario.clone(), o.fault.clone())).or_default();
+        let a = acc
+            .entry((o.scenario.clone(), o.fault.clone()))
+            .or_default();
         a.episodes += 1;
         for (m, f) in maps.iter().zip(&forces) {
             for pad in 0..2 {
@@ -168,7 +170,11 @@ pub fn measure(ds: &Dataset, cfg: &RewardConfig) -> Result<TouchReport, DatasetE
         r_by.insert((task, kind), a.r_step);
     }
     for (task, t) in report.tasks.iter_mut() {
-        let get = |k: &str| r_by.get(&(task.clone(), k.to_string())).cloned().unwrap_or_default();
+        let get = |k: &str| {
+            r_by.get(&(task.clone(), k.to_string()))
+                .cloned()
+                .unwrap_or_default()
+        };
         t.auroc_r_step_clean_vs_over_squeeze = auroc(&get("none"), &get("over-squeeze"));
     }
     Ok(report)

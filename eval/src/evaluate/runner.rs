@@ -605,6 +605,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
         success: outcome.success,
         drop: outcome.drop,
         damage: outcome.damage,
+        injected_fault: false,
     };
     let record = plan.keep_record.then(|| lp.ep.take_record());
     lp.timing.physics_s += t2.elapsed().as_secs_f64();

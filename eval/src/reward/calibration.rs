@@ -10,6 +10,10 @@
 //! - `c_op`, `d_f`: quantiles of `Δcop` and `|Δf|` over consecutive holding steps, per
 //!   side active at both (the same pairs that slip is tested on), floored by `min_c_op`,
 //!   `min_d_f` (the floor alone when there is no such pair).
+//! - With `calibrate_on_success` these samples come from the demonstrations only:
+//!   successful episodes without an injected fault (every episode when there is none).
+//! - With `calibrate_per_task` each task gets its own thresholds
+//!   ([`Calibration::tasks`]) from its own episodes; the scale stays dataset-wide.
 
 use serde::{Deserialize, Serialize};
 
@@ -77,6 +81,11 @@ pub struct Calibration {
     pub w_min: f64,
     /// w_max, upper weight clip.
     pub w_max: f64,
+    /// Thresholds of each task (by `task_index`) when calibrated per task
+    /// (`calibrate_per_task`); the fields above are then the pooled ones, used for a
+    /// task without its own.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub tasks: std::collections::BTreeMap<i64, Thresholds>,
 }
 
 /// The data-dependent part of a [`Calibration`].
@@ -130,7 +139,24 @@ impl Calibration {
             alpha: cfg.alpha,
             w_min: cfg.w_min,
             w_max: cfg.w_max,
+            tasks: Default::default(),
         }
+    }
+
+    /// This calibration with task `task`'s own thresholds, when it has them.
+    pub fn for_task(&self, task: i64) -> Calibration {
+        let mut c = self.clone();
+        if let Some(t) = self.tasks.get(&task) {
+            c.scale = t.scale;
+            c.f_min = t.f_min;
+            c.f_max = t.f_max;
+            c.p_max = t.p_max;
+            c.c_max = t.c_max;
+            c.delta = t.delta;
+            c.c_op = t.c_op;
+            c.d_f = t.d_f;
+        }
+        c
     }
 
     /// Calibrates on `episodes` (see the module doc for the sample sets). The episodes must
@@ -138,7 +164,20 @@ impl Calibration {
     pub fn from_dataset(episodes: &[EpisodeInput], cfg: &RewardConfig) -> RewardResult<Self> {
         let scale = normalisation_scale(episodes, cfg)?;
         let t = thresholds(episodes, scale, cfg)?;
-        Ok(Self::new(cfg, t))
+        let mut cal = Self::new(cfg, t);
+        if cfg.calibrate_per_task {
+            let tasks: std::collections::BTreeSet<i64> =
+                episodes.iter().map(|e| e.task_index).collect();
+            for task in tasks {
+                let own: Vec<EpisodeInput> = episodes
+                    .iter()
+                    .filter(|e| e.task_index == task)
+                    .cloned()
+                    .collect();
+                cal.tasks.insert(task, thresholds(&own, scale, cfg)?);
+            }
+        }
+        Ok(cal)
     }
 
     /// The data thresholds of this calibration.
@@ -187,7 +226,12 @@ pub fn thresholds(
 ) -> RewardResult<Thresholds> {
     let (mut f, mut p, mut c) = (Vec::new(), Vec::new(), Vec::new());
     let (mut asym, mut dcop, mut df) = (Vec::new(), Vec::new(), Vec::new());
+    let demo = |e: &EpisodeInput| e.success && !e.injected_fault;
+    let any_demo = episodes.iter().any(demo);
     for ep in episodes {
+        if cfg.calibrate_on_success && any_demo && !demo(ep) {
+            continue;
+        }
         let mut prev: Option<StepContact> = None;
         for (frame, &closed) in ep.tactile.iter().zip(&ep.gripper_closed) {
             let cur = StepContact::new(frame, closed, scale, cfg);

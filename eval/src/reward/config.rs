@@ -28,13 +28,24 @@ active_threshold = 0.05
 # Holding: the gripper is closed and at least this many sides (1 or 2) are active.
 holding_min_sides = 1
 # The gripper counts as closed when its command (LeRobot 0..100) is tighter than its
-# measured position by more than this: a held object always stops the fingers short of
-# the command.
-gripper_lead = 1.0
+# measured position by more than this. Negative: slack allowed. A grip of a few newtons
+# leads the fingers by under one unit (the pads' 40 kN/m spring: 0.25 mm = 0.55 units
+# at 10 N) and force regulation moves the command 0.22 units a step either side of it;
+# a release opens it by tens of units.
+gripper_lead = -1.0
 # The paper's epsilon in c = p / (HW f + eps) and in the CoP denominators.
 eps = 1e-6
 
 # ---- calibration quantile levels (over active sides at holding steps) ---------------------
+# Which episodes the thresholds below are calibrated on: the demonstrations, i.e. the
+# successful episodes without an injected fault (the safe band is what intended grasps
+# do: an over-squeeze that happened not to break its object would otherwise widen the
+# band to its own forces), or all of them when false or when there is none. The scale
+# always uses every episode.
+calibrate_on_success = true
+# Calibrate each task's thresholds on its own episodes (one scale for the dataset): a
+# jar's safe grip is not an egg's, and a compact egg patch is not a flat waffle face.
+calibrate_per_task = true
 # f_min, f_max: the safe band of the mean force f.
 q_f_min = 0.05
 q_f_max = 0.95
@@ -44,9 +55,12 @@ q_c_max = 0.95
 # delta: tolerated |f_L - f_R| (holding steps where both sides are active).
 q_delta = 0.95
 # c_op: CoP jump threshold, a quantile of |dCoP| between consecutive holding steps.
-q_c_op = 0.99
 # d_f: force-drop threshold, a quantile of |df| between consecutive holding steps.
-q_d_f = 0.99
+# A demonstration's grasp does not slip, so slip is a step change beyond nearly all of
+# theirs: the 99.9th percentile (at p99, 1 % of a steady grasp's steps, i.e. several
+# in every demonstration, would count as slip).
+q_c_op = 0.999
+q_d_f = 0.999
 # Floors under c_op (unit-square units; one taxel pitch is 0.1) and d_f (normalised), so
 # that a noiseless, steady grasp does not turn every tiny wobble into slip.
 min_c_op = 0.05
@@ -108,6 +122,11 @@ pub struct RewardConfig {
     pub gripper_lead: f64,
     /// The paper's ε in the concentration and CoP denominators (normalised units).
     pub eps: f64,
+    /// Calibrate the safe band, limits and slip thresholds on the successful episodes
+    /// only (all episodes when none succeeded); the normalisation scale always uses all.
+    pub calibrate_on_success: bool,
+    /// Calibrate thresholds per task (`task_index`), the scale over the whole dataset.
+    pub calibrate_per_task: bool,
     /// Quantile level of holding `f` giving `f_min`.
     pub q_f_min: f64,
     /// Quantile level of holding `f` giving `f_max`.
@@ -175,16 +194,18 @@ impl Default for RewardConfig {
             scale_quantile: 0.99,
             clip_to_unit: false,
             active_threshold: 0.05,
+            calibrate_on_success: true,
+            calibrate_per_task: true,
             holding_min_sides: 1,
-            gripper_lead: 1.0,
+            gripper_lead: -1.0,
             eps: 1e-6,
             q_f_min: 0.05,
             q_f_max: 0.95,
             q_p_max: 0.95,
             q_c_max: 0.95,
             q_delta: 0.95,
-            q_c_op: 0.99,
-            q_d_f: 0.99,
+            q_c_op: 0.999,
+            q_d_f: 0.999,
             min_c_op: 0.05,
             min_d_f: 0.01,
             lambda_high: 25.0,
@@ -308,8 +329,8 @@ impl RewardConfig {
         check(
             "gripper_lead",
             self.gripper_lead,
-            self.gripper_lead >= 0.0 && self.gripper_lead.is_finite(),
-            "0 <= gripper_lead < inf".to_string(),
+            self.gripper_lead > -100.0 && self.gripper_lead < 100.0,
+            "-100 < gripper_lead < 100".to_string(),
         )?;
         if !(1..=2).contains(&self.holding_min_sides) {
             return Err(out_of_range(

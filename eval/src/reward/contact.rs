@@ -132,13 +132,19 @@ pub fn side_deltas(prev: Option<&StepContact>, cur: &StepContact) -> [Option<Sid
     out
 }
 
-/// Default margin of [`gripper_closing`] (LeRobot gripper units, 0..100).
-pub const GRIPPER_LEAD: f32 = 1.0;
+/// Default margin of [`gripper_closing`] (LeRobot gripper units, 0..100): negative, the
+/// command may be this much looser than the fingers. A grip regulated to a few newtons
+/// leads the fingers by well under one unit (the pad's 40 kN/m spring compresses
+/// 0.25 mm under 10 N: 0.55 units), and the expert's force regulation moves the command
+/// in 0.004 rad steps (0.22 units) either side of it, while a release opens it tens of
+/// units: one unit of slack tells the two apart.
+pub const GRIPPER_LEAD: f32 = -1.0;
 
 /// The gripper is closed or closing at a frame: its command (`action`, 0..100) is
-/// tighter than its measured position (`state`) by more than `lead`. A gripper that
-/// holds an object is always commanded past where the object stops it; one that is
-/// open, opening or at rest is not. Works for any LeRobot dataset that records both.
+/// tighter than its measured position (`state`) by more than `lead` (a negative lead
+/// allows that much slack). A gripper that holds an object is commanded at or past
+/// where the object stops it; one that is opening is commanded well beyond. Works for
+/// any LeRobot dataset that records both.
 pub fn gripper_closing(state: f32, action: f32, lead: f32) -> bool {
     action < state - lead
 }

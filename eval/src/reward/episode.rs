@@ -29,6 +29,10 @@ pub struct EpisodeInput {
     pub drop: bool,
     /// The object was damaged (broken, crushed or permanently deformed).
     pub damage: bool,
+    /// The episode's maker injected a fault into it (our generator's over-squeeze and
+    /// under-grip; `false` for datasets that do not say).
+    #[serde(default)]
+    pub injected_fault: bool,
 }
 
 impl EpisodeInput {

@@ -120,7 +120,7 @@ fn validate_episodes(episodes: &[EpisodeInput]) -> RewardResult<()> {
 fn score_checked(episodes: &[EpisodeInput], cfg: &RewardConfig, cal: Calibration) -> RewardOutput {
     let scores: Vec<EpisodeScore> = episodes
         .iter()
-        .map(|ep| score_episode(ep, cfg, &cal))
+        .map(|ep| score_episode(ep, cfg, &cal.for_task(ep.task_index)))
         .collect();
 
     // chunk returns per episode, flattened in frame order

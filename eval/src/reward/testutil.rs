@@ -40,6 +40,7 @@ pub(crate) fn episode(frames: Vec<TactileFrame>, closed: Vec<bool>) -> EpisodeIn
         success: true,
         drop: false,
         damage: false,
+        injected_fault: false,
     }
 }
 

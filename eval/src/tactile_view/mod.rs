@@ -105,7 +105,13 @@ pub fn draw(pads: &[PadMap; 2], title: &str, full_n: f32) -> Canvas {
     for (p, map) in pads.iter().enumerate() {
         let x0 = MARGIN + p * (PAD_PX + GAP);
         let y0 = TITLE_H;
-        c.text(x0, TITLE_H - 14, &format!("pad {p} (finger {})", ['a', 'b'][p]), 1, INK);
+        c.text(
+            x0,
+            TITLE_H - 14,
+            &format!("pad {p} (finger {})", ['a', 'b'][p]),
+            1,
+            INK,
+        );
         for (i, row) in map.iter().enumerate() {
             for (j, v) in row.iter().enumerate() {
                 let (x, y) = (x0 + j * CELL, y0 + i * CELL);
@@ -114,8 +120,20 @@ pub fn draw(pads: &[PadMap; 2], title: &str, full_n: f32) -> Canvas {
         }
         // thin grid lines between taxels
         for k in 1..COLS {
-            c.fill(x0 + k * CELL, y0, x0 + k * CELL + 1, y0 + PAD_PX, [40, 40, 60]);
-            c.fill(x0, y0 + k * CELL, x0 + PAD_PX, y0 + k * CELL + 1, [40, 40, 60]);
+            c.fill(
+                x0 + k * CELL,
+                y0,
+                x0 + k * CELL + 1,
+                y0 + PAD_PX,
+                [40, 40, 60],
+            );
+            c.fill(
+                x0,
+                y0 + k * CELL,
+                x0 + PAD_PX,
+                y0 + k * CELL + 1,
+                [40, 40, 60],
+            );
         }
         let sum: f64 = map.iter().flatten().map(|v| *v as f64).sum();
         let on = map.iter().flatten().filter(|v| **v > 0.0).count();
@@ -128,29 +146,44 @@ pub fn draw(pads: &[PadMap; 2], title: &str, full_n: f32) -> Canvas {
         );
         match TactileFrame::cop(map) {
             Some([x, y]) => {
-                let (cx, cy) = (
-                    x0 as f64 + x * PAD_PX as f64,
-                    y0 as f64 + y * PAD_PX as f64,
-                );
+                let (cx, cy) = (x0 as f64 + x * PAD_PX as f64, y0 as f64 + y * PAD_PX as f64);
                 disc(&mut c, cx, cy, 6.0, INK);
                 disc(&mut c, cx, cy, 4.0, [255, 255, 255]);
             }
             None => c.text(x0, y0 + PAD_PX + 22, "no contact", 1, INK),
         }
-        c.text(x0, y0 + PAD_PX + 22, "row 0 = palm edge (top)", 1, [110, 110, 110]);
+        c.text(
+            x0,
+            y0 + PAD_PX + 22,
+            "row 0 = palm edge (top)",
+            1,
+            [110, 110, 110],
+        );
     }
     // colour bar, full scale at the top
     let bx = MARGIN + 2 * PAD_PX + 2 * GAP;
     for y in 0..PAD_PX {
         let v = full_n * (1.0 - y as f32 / (PAD_PX - 1) as f32);
-        c.fill(bx, TITLE_H + y, bx + BAR_W, TITLE_H + y + 1, colormap::taxel_rgb(v, full_n));
+        c.fill(
+            bx,
+            TITLE_H + y,
+            bx + BAR_W,
+            TITLE_H + y + 1,
+            colormap::taxel_rgb(v, full_n),
+        );
     }
     for k in 0..=3 {
         let v = full_n * k as f32 / 3.0;
         let y = TITLE_H + ((PAD_PX - 1) as f32 * (1.0 - k as f32 / 3.0)) as usize;
         c.fill(bx + BAR_W, y, bx + BAR_W + 4, y + 1, INK);
         let label = format!("{} N", trim(v));
-        c.text(bx + BAR_W + 6, y.saturating_sub(3).max(TITLE_H), &label, 1, INK);
+        c.text(
+            bx + BAR_W + 6,
+            y.saturating_sub(3).max(TITLE_H),
+            &label,
+            1,
+            INK,
+        );
     }
     c
 }
@@ -212,7 +245,12 @@ mod tests {
         assert_eq!(pick_frame(&maps, FramePick::Index(6)), Some(6));
         assert_eq!(pick_frame(&maps, FramePick::Index(7)), None);
         assert_eq!(pick_frame(&[frame(0.0, 0.0)], FramePick::Grasp), None);
-        assert!("squeeze".parse::<FramePick>().unwrap_err().contains("grasp, peak"));
+        assert!(
+            "squeeze"
+                .parse::<FramePick>()
+                .unwrap_err()
+                .contains("grasp, peak")
+        );
     }
 
     #[test]

@@ -84,14 +84,14 @@ impl TactileConfig {
         if !(self.activation_n >= 0.0 && self.activation_n < self.saturation_n) {
             return Err(bad(
                 "activation_n",
-                format!(
-                    "{} must be >= 0 and below saturation_n",
-                    self.activation_n
-                ),
+                format!("{} must be >= 0 and below saturation_n", self.activation_n),
             ));
         }
         if !(self.noise_rel >= 0.0 && self.noise_rel < 1.0) {
-            return Err(bad("noise_rel", format!("{} is outside [0, 1)", self.noise_rel)));
+            return Err(bad(
+                "noise_rel",
+                format!("{} is outside [0, 1)", self.noise_rel),
+            ));
         }
         if !(self.noise_abs_n >= 0.0 && self.noise_abs_n < self.saturation_n) {
             return Err(bad(
@@ -132,9 +132,12 @@ mod tests {
 
     #[test]
     fn bad_values_and_unknown_keys_are_named() {
-        let e = TactileConfig::from_toml(&SENSOR_TABLE.replace("rate_hz = 120.0", "rate_hz = -1.0"), "t")
-            .unwrap_err()
-            .to_string();
+        let e = TactileConfig::from_toml(
+            &SENSOR_TABLE.replace("rate_hz = 120.0", "rate_hz = -1.0"),
+            "t",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("rate_hz"), "{e}");
         let e = TactileConfig::from_toml(&format!("{SENSOR_TABLE}\nfloor_n = 1.0\n"), "my.toml")
             .unwrap_err()

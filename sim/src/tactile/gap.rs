@@ -266,7 +266,10 @@ mod tests {
         let g = ball.gap_along([x, 0.0, -0.0098], &up, 0.001).unwrap();
         let expect = 0.0098 - (0.01f64 * 0.01 - x * x).sqrt();
         assert!((g - expect).abs() < 1e-12, "{g} vs {expect}");
-        assert!(ball.gap_along([0.0, 0.0, -0.012], &up, 0.001).is_none(), "out of reach");
+        assert!(
+            ball.gap_along([0.0, 0.0, -0.012], &up, 0.001).is_none(),
+            "out of reach"
+        );
         // pressed in 0.2 mm: negative gap
         let g = ball.gap_along([0.0, 0.0, -0.0098], &up, 0.001).unwrap();
         assert!((g + 0.0002).abs() < 1e-12, "{g}");

@@ -55,8 +55,8 @@ mod gap;
 mod skin;
 
 pub use config::{SENSOR_TABLE, TactileConfig};
-pub use gap::SurfaceRelief;
 use gap::GeomQuery;
+pub use gap::SurfaceRelief;
 
 use mujoco_rs::prelude::*;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -601,7 +601,11 @@ impl TactileArray {
 
     /// Gives the skin the surface relief of these geoms (by name), which the
     /// scenario's objects declare (`surface`).
-    pub fn with_surfaces(mut self, twin: &Twin, surfaces: &[(String, SurfaceRelief)]) -> Result<Self> {
+    pub fn with_surfaces(
+        mut self,
+        twin: &Twin,
+        surfaces: &[(String, SurfaceRelief)],
+    ) -> Result<Self> {
         for (name, relief) in surfaces {
             relief.validate().map_err(|message| SimError::Invalid {
                 what: format!("object `{name}`"),
