@@ -197,7 +197,9 @@ fn rollout_prints_the_outcome_as_json() {
         .args([
             "rollout",
             "--scenario",
-            "egg",
+            // under LeRobot's 50 % gripper torque an over-squeeze (29.4 N a pad) cracks
+            // the waffles (10-20 N) but seldom an egg (27-45 N)
+            "waffles",
             "--expert",
             "--fault",
             "over-squeeze",

@@ -177,13 +177,22 @@ fn pad_forces(twin: &Twin, geom: usize) -> [f64; 2] {
 fn parallel_gripper_squeezes_a_box_up_to_the_servo_limit() {
     // Jaw force at stall: the 12 V servo's 2.94 N*m turns a 25 mm pinion that drives
     // both racks, tau = 2 F r, so each pad presses with F = 2.94 / (2 * 0.025) = 58.8 N.
-    let expected_stall = Sts3215::V12.stall_torque() / (2.0 * PINION_RADIUS);
-    assert!((expected_stall - 58.8).abs() < 1e-9);
+    let full = Sts3215::V12.stall_torque() / (2.0 * PINION_RADIUS);
+    assert!((full - 58.8).abs() < 1e-9);
+    // the servo's full torque, and LeRobot's 50 % limit (the scenarios' default)
+    for limit in [1.0, haptic_sim::robot::LEROBOT_GRIPPER_TORQUE_LIMIT] {
+        squeeze_box_to_saturation(limit, full * limit);
+    }
+}
 
+fn squeeze_box_to_saturation(limit: f64, expected_stall: f64) {
     // find the tool point with the arm at rest, then float a 40 mm box there (no
     // gravity, so the box is held only by the fingers)
     let mut spec = SceneSpec::paper();
     spec.gravity = [0.0; 3];
+    for arm in &mut spec.arms {
+        arm.gripper_torque_limit = limit;
+    }
     let probe = Twin::new(&spec).unwrap();
     let (tool, _) = probe.tool_pose(Side::Right).unwrap();
     let spec = spec.with_objects(vec![ObjectSpec {
@@ -228,9 +237,11 @@ fn parallel_gripper_squeezes_a_box_up_to_the_servo_limit() {
             "command {cmd:.3}: both pads must touch, forces {f:?}"
         );
         let mean = 0.5 * (f[0] + f[1]);
+        // (1 N of slack: at a light touch the floating box settles between the pads
+        // with some friction hysteresis, more so under the weaker torque limit)
         assert!(
-            mean >= last - 0.5,
-            "force fell from {last:.2} to {mean:.2} N at command {cmd:.3}"
+            mean >= last - 1.0,
+            "limit {limit}: force fell from {last:.2} to {mean:.2} N at command {cmd:.3}"
         );
         forces.push((cmd, mean));
         last = mean;
