@@ -114,6 +114,39 @@ fn killed_generation_leaves_its_finished_episodes_and_resumes() {
     for f in ["calibration.json", "steps.parquet", "episodes.parquet"] {
         assert!(out.join("meta/rewards").join(f).is_file(), "{f}");
     }
+    // info.json records the tactile sensor the maps were made with
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("meta/info.json")).unwrap()).unwrap();
+    let sensor = &info["tactile_sensor"]["parameters"];
+    assert_eq!(
+        sensor["activation_n"].as_f64(),
+        Some(haptic_sim::tactile::TactileConfig::default().activation_n),
+        "{info}"
+    );
+    // a mid-grasp tactile picture, and a named refusal past the last frame
+    let png = out.join("grasp.png");
+    let o = bin()
+        .args(["tactile", "show", "--dataset"])
+        .arg(&out)
+        .args(["--episode", "0", "--at", "grasp", "-o"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    let o = bin()
+        .args(["tactile", "show", "--dataset"])
+        .arg(&out)
+        .args(["--episode", "0", "--frame", "99999", "-o"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("no frame 99999"), "{e}");
+    // the commented default reward.toml needs no dataset
+    let o = bin().args(["reward", "--print-config"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("calibrate_per_task = true"));
     // read by pyarrow + pandas against info.json
     match python() {
         None if std::env::var_os("CI").is_some() => {
