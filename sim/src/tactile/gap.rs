@@ -84,7 +84,9 @@ enum Query {
     Box(Cuboid),
     Sphere(Ball),
     Capsule(Capsule),
-    /// parry's cylinders stand along y, MuJoCo's along z: points are swapped y ↔ z.
+    /// Point queries go to parry (whose cylinders stand along y, MuJoCo's along z:
+    /// points are swapped y ↔ z); ray casts are solved in closed form, see
+    /// [`ray_cylinder`].
     Cylinder(Cylinder),
     Plane(HalfSpace),
     Ellipsoid(Vector3<f64>),
@@ -151,7 +153,7 @@ impl GeomQuery {
             Query::Box(b) => cast(b, o, d),
             Query::Sphere(b) => cast(b, o, d),
             Query::Capsule(c) => cast(c, o, d),
-            Query::Cylinder(c) => cast(c, Vector3::new(o.x, o.z, o.y), Vector3::new(d.x, d.z, d.y)),
+            Query::Cylinder(c) => ray_cylinder(&o, &d, c.radius, c.half_height, max),
             Query::Plane(h) => cast(h, o, d),
             Query::Ellipsoid(r) => ray_ellipsoid(&o, &d, r, max),
         }?;
@@ -193,6 +195,58 @@ impl GeomQuery {
 /// How far behind the skin (m) the gap rays start: the pad's 3 mm thickness, past any
 /// penetration MuJoCo's soft contacts allow.
 const BACK: f64 = 0.003;
+
+/// First hit (m along the unit direction `d`, 0 if `o` is inside) of a ray from `o` on
+/// the cylinder of `radius` and `half_height` along z, within `max`. parry3d casts rays
+/// on cylinders iteratively (support-map GJK): 23 µs a cast on this machine against
+/// 0.01 µs for a box, and 200 casts per 120 Hz frame on the jar took the pads from 2 % to
+/// 21 % of generation time; the closed form below is the same hit, exact.
+fn ray_cylinder(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    radius: f64,
+    half_height: f64,
+    max: f64,
+) -> Option<f64> {
+    let r2 = radius * radius;
+    let inside_xy = |p: &Vector3<f64>| p.x * p.x + p.y * p.y <= r2 * (1.0 + 1e-12);
+    if inside_xy(o) && o.z.abs() <= half_height {
+        return Some(0.0);
+    }
+    let mut best: Option<f64> = None;
+    let mut keep = |t: f64| {
+        if t >= 0.0 && t <= max && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    };
+    // the side: |o_xy + t d_xy| = r, within the height
+    let a = d.x * d.x + d.y * d.y;
+    if a > 1e-18 {
+        let b = 2.0 * (o.x * d.x + o.y * d.y);
+        let c = o.x * o.x + o.y * o.y - r2;
+        let disc = b * b - 4.0 * a * c;
+        if disc >= 0.0 {
+            for t in [
+                (-b - disc.sqrt()) / (2.0 * a),
+                (-b + disc.sqrt()) / (2.0 * a),
+            ] {
+                if (o.z + t * d.z).abs() <= half_height {
+                    keep(t);
+                }
+            }
+        }
+    }
+    // the caps
+    if d.z.abs() > 1e-18 {
+        for z in [half_height, -half_height] {
+            let t = (z - o.z) / d.z;
+            if inside_xy(&(o + d * t)) {
+                keep(t);
+            }
+        }
+    }
+    best
+}
 
 /// First hit (m along the unit direction `d`, 0 if `o` is inside) of a ray from `o`
 /// on the ellipsoid of radii `r`, within `max`.
@@ -284,8 +338,29 @@ mod tests {
         let side = Vector3::x();
         let g = c.gap_along([-0.033, 0.004, 0.01], &side, 0.002).unwrap();
         let expect = 0.033 - (0.0325f64 * 0.0325 - 0.004 * 0.004).sqrt();
-        // (parry's cylinder cast is iterative: within a nanometre)
-        assert!((g - expect).abs() < 1e-9, "{g} vs {expect}");
+        assert!((g - expect).abs() < 1e-12, "{g} vs {expect}");
+        // the closed form agrees with parry's iterative cast (to its tolerance), caps too
+        let p = Cylinder::new(0.04, 0.0325);
+        for (o, d) in [
+            (Vector3::new(-0.036, 0.004, 0.01), Vector3::x()),
+            (Vector3::new(-0.036, 0.03, 0.039), Vector3::x()),
+            (Vector3::new(0.01, 0.005, 0.043), -Vector3::z()),
+            (
+                Vector3::new(-0.05, 0.0, 0.05),
+                Vector3::new(1.0, 0.0, -1.0).normalize(),
+            ),
+        ] {
+            let ours = ray_cylinder(&o, &d, 0.0325, 0.04, 0.05);
+            let theirs = p.cast_local_ray(
+                &Ray::new(Point3::new(o.x, o.z, o.y), Vector3::new(d.x, d.z, d.y)),
+                0.05,
+                true,
+            );
+            match (ours, theirs) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-8, "{o:?}: {a} vs {b}"),
+                other => panic!("{o:?}: {other:?}"),
+            }
+        }
         // the ellipsoid's ray hit is exact
         let e = at(Query::Ellipsoid(Vector3::new(0.029, 0.022, 0.022)));
         let g = e.gap_along([0.0, 0.0, -0.0225], &up, 0.001).unwrap();
