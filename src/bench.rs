@@ -164,6 +164,7 @@ fn pads_on_off_case(seconds: f64, grip: f64) -> Result<serde_json::Value> {
             rgba: [0.2, 0.5, 0.9, 1.0],
             fixed: false,
             damage: None,
+            look: Default::default(),
         }]);
         let mut twin = Twin::new(&spec)?;
         let mut q = twin.joint_positions(Side::Right)?;

@@ -463,6 +463,8 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
     }
     let _ = std::fs::remove_dir_all(&base);
     let ratio = median(ratios.clone());
+    // the cameras' cost: their rate as a share of the same run's no-camera rate
+    let camera_share = (rows.len() > 2).then(|| rows[2].1 / rows[1].1);
     if json {
         let v: Vec<_> = rows
             .iter()
@@ -474,6 +476,7 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
                 "runs": v,
                 "jobs2_over_jobs1": ratio,
                 "round_ratios": ratios,
+                "cameras_over_no_cameras": camera_share,
             }))?
         );
         return Ok(());
@@ -497,6 +500,12 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
         );
     }
     say!("2 jobs / 1 job: {ratio:.2}x (median of the rounds' ratios)");
+    if let Some(c) = camera_share {
+        say!(
+            "3 cameras 128x128 / no cameras (2 jobs): {:.1}% of the episode rate",
+            100.0 * c
+        );
+    }
     Ok(())
 }
 

@@ -19,6 +19,7 @@ mod bench;
 mod bench_rerun;
 mod cmd_dataset;
 mod cmd_eval;
+mod cmd_gallery;
 mod cmd_reproduce;
 mod cmd_rerun;
 mod cmd_train;
@@ -56,7 +57,14 @@ enum Command {
         width: u32,
         #[arg(long, default_value_t = 480)]
         height: u32,
+        /// Multisampling and shadows (pictures for people) instead of the scenario's
+        /// `[render]` settings.
+        #[arg(long)]
+        presentation: bool,
     },
+    /// The README gallery: the three cameras at reach, grasp, carry and place of one
+    /// expert episode per task, one contact sheet per task.
+    Gallery(cmd_gallery::GalleryArgs),
     /// Run one episode and print its outcome.
     Rollout {
         /// Scenario name (see scenarios/) or path to a scenario TOML.
@@ -203,9 +211,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             output,
             width,
             height,
+            presentation,
         } => {
             let mut spec = scenario_arg::scene_for(scenario.as_deref())?;
             spec.max_image = (width, height);
+            if presentation {
+                spec.render = haptic_sim::camera::RenderSpec::presentation();
+            }
             let mut twin = haptic_sim::Twin::new(&spec)?;
             let mut rig = haptic_sim::camera::CameraRig::new(&twin, width, height)?;
             let image = rig.render(&mut twin, &camera)?;
@@ -269,6 +281,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
         }
         Command::Bench { json, seconds } => bench::run(json, seconds)?,
+        Command::Gallery(args) => cmd_gallery::run(&args)?,
         Command::Generate(a) => cmd_dataset::run_generate(&a)?,
         Command::Dataset {
             action: DatasetAction::Merge { shards, out },

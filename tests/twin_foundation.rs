@@ -197,6 +197,7 @@ fn parallel_gripper_squeezes_a_box_up_to_the_servo_limit() {
         rgba: [0.2, 0.5, 0.9, 1.0],
         fixed: false,
         damage: None,
+        look: Default::default(),
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut q = twin.joint_positions(Side::Right).unwrap();

@@ -268,9 +268,13 @@
   <link name="wrist_camera">
 
   </link>
+  <!-- wrist camera: on the gripper's back (+y, up in a side grasp) side, 60 mm off the
+       jaw axis and 30 mm below the wrist-roll axis, aimed at a point 22 mm past the tool
+       point between the jaws (tilt atan(60 / 90) = 0.588 rad); image x along the jaws'
+       closing axis, so the jaws stand left and right with the object between them -->
   <joint name="wrist_camera" type="fixed">
     <parent link="gripper"/>
     <child link="wrist_camera"/>
-    <origin xyz="-0.0079 0.032 -0.062" rpy="-0.588 0 0"/>
+    <origin xyz="-0.0079 0.06 -0.03" rpy="-0.588 0 0"/>
   </joint>
 </robot>

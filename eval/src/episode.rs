@@ -71,7 +71,8 @@ pub struct FrameRecord {
 pub struct EpisodeEvent {
     /// Index of the frame it happened in.
     pub frame: usize,
-    /// `slip`, `drop`, `damaged`, `broken` or `deformed`.
+    /// `slip`, `drop`, `damaged`, `broken`, `deformed`, or `phase` (the scripted
+    /// expert starting `reach`, `grasp`, `lift`, `carry`, `place` or `release`).
     pub kind: String,
     pub detail: String,
 }
@@ -202,7 +203,13 @@ pub struct Episode {
     step_s: f64,
     /// Integrity of the task object at the last tick (to log changes as events).
     last_integrity: Integrity,
+    /// Called at the start of every tick with the twin and the tick's index.
+    hook: Option<TickHook>,
 }
+
+/// A look at the twin at the start of every control tick (tick index from 0), before
+/// the tick's targets are set: what the observation of that tick sees.
+pub type TickHook = Box<dyn FnMut(&mut Twin, usize) -> Result<()>>;
 
 /// Draws a uniform number in `[lo, hi]`.
 fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
@@ -266,6 +273,7 @@ impl Episode {
             timing: StageTiming::default(),
             step_s: 0.0,
             last_integrity: Integrity::Intact,
+            hook: None,
         })
     }
 
@@ -298,6 +306,11 @@ impl Episode {
         Ok(())
     }
 
+    /// Calls `hook` at the start of every following tick (see [`TickHook`]).
+    pub fn set_tick_hook(&mut self, hook: TickHook) {
+        self.hook = Some(hook);
+    }
+
     /// The recording so far (empty when [`Episode::record`] was not called).
     pub fn take_record(&mut self) -> EpisodeRecord {
         let mut rec = self.recorder.take().map(|r| r.record).unwrap_or_default();
@@ -315,6 +328,19 @@ impl Episode {
                 frame,
                 kind: kind.into(),
                 detail: detail.into(),
+            });
+        }
+    }
+
+    /// Notes that the scripted expert starts phase `name` with the next tick (an event
+    /// of kind `phase` at the next frame; no-op when not recording).
+    pub fn note_phase(&mut self, name: &str) {
+        let frame = self.ticks;
+        if let Some(r) = &mut self.recorder {
+            r.record.events.push(EpisodeEvent {
+                frame,
+                kind: "phase".into(),
+                detail: name.into(),
             });
         }
     }
@@ -497,6 +523,9 @@ impl Episode {
 
     /// One control tick: apply targets (servo radians) and advance the physics.
     pub fn tick(&mut self, left: Option<[f64; 6]>, right: [f64; 6]) -> Result<()> {
+        if let Some(hook) = &mut self.hook {
+            hook(&mut self.twin, self.ticks)?;
+        }
         self.capture()?;
         if let Some(l) = left {
             self.twin.set_targets(Side::Left, l)?;

@@ -12,7 +12,7 @@ use haptic_sim::kinematics::ToolTarget;
 use haptic_sim::{Shape, Side};
 use serde::Serialize;
 
-use crate::episode::{Episode, EpisodeRecord, Outcome, RecordOptions};
+use crate::episode::{Episode, EpisodeRecord, Outcome, RecordOptions, TickHook};
 use crate::error::{EvalError, Result};
 use crate::grasp::GraspWatch;
 use crate::scenario::{Approach, Scenario};
@@ -100,6 +100,11 @@ impl Run {
         [
             self.q[0], self.q[1], self.q[2], self.q[3], self.q[4], self.grip,
         ]
+    }
+
+    /// Notes the start of a phase (an event at the next frame).
+    fn phase(&mut self, name: &str) {
+        self.ep.note_phase(name);
     }
 
     fn tick(&mut self) -> Result<()> {
@@ -374,10 +379,24 @@ pub fn run_expert_recorded(
     fault: Fault,
     record: Option<RecordOptions>,
 ) -> Result<(Outcome, EpisodeRecord)> {
+    run_expert_hooked(scenario, seed, fault, record, None)
+}
+
+/// [`run_expert_recorded`] with a look at the twin at every tick (see [`TickHook`]).
+pub fn run_expert_hooked(
+    scenario: &Scenario,
+    seed: u64,
+    fault: Fault,
+    record: Option<RecordOptions>,
+    hook: Option<TickHook>,
+) -> Result<(Outcome, EpisodeRecord)> {
     let fault = fault.for_seed(seed);
     let mut ep = Episode::new(scenario, seed)?;
     if let Some(opts) = record {
         ep.record(opts)?;
+    }
+    if let Some(h) = hook {
+        ep.set_tick_hook(h);
     }
     let obj = ep.task_object().clone();
     let exp = scenario.expert.clone();
@@ -425,9 +444,11 @@ pub fn run_expert_recorded(
         open_lid(&mut run, scenario, &carton)?;
     }
     // reach: first to the pre-grasp, then straight in
+    run.phase("reach");
     run.move_joints_to(pre)?;
     run.move_to(grasp, false)?;
     // grasp: close until the pads carry the force goal (or the fault's squeeze)
+    run.phase("grasp");
     let mut settled = 0;
     for _ in 0..(3.0 * scenario.control_hz) as usize {
         run.regulate();
@@ -453,9 +474,12 @@ pub fn run_expert_recorded(
     run.watch.hold(&run.ep)?;
     // lift, carry, lower
     let lifted = [grasp[0], grasp[1], grasp[2] + exp.lift_m];
+    run.phase("lift");
     run.move_to(lifted, true)?;
     let t = scenario.task.target_centre;
+    run.phase("carry");
     run.move_to([t[0], t[1], lifted[2]], true)?;
+    run.phase("place");
     run.move_to([t[0], t[1], grasp[2] + 0.004], true)?;
     if debug {
         eprintln!(
@@ -468,6 +492,7 @@ pub fn run_expert_recorded(
         );
     }
     // release and retreat
+    run.phase("release");
     run.watch.release();
     run.grip = run.open;
     for _ in 0..12 {

@@ -36,6 +36,9 @@ pub struct Scenario {
     pub randomize: Randomize,
     /// The scripted expert's settings.
     pub expert: ExpertSpec,
+    /// Camera rendering quality (`[render]`; all costs off by default).
+    #[serde(default)]
+    pub render: haptic_sim::camera::RenderSpec,
     /// Where the file was read from.
     #[serde(skip)]
     pub path: PathBuf,
@@ -266,6 +269,7 @@ impl Scenario {
     pub fn scene_spec(&self) -> SceneSpec {
         let mut spec = SceneSpec::paper().with_objects(self.objects.clone());
         spec.fixtures = self.fixtures.clone();
+        spec.render = self.render;
         spec
     }
 }

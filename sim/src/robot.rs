@@ -306,7 +306,8 @@ pub fn arm_to_mjcf(
         equalities: &mut equalities,
         sensors: &mut sensors,
     };
-    let body = link_contents(spec, robot, root, base, &mut extras)?;
+    let mut body = link_contents(spec, robot, root, base, &mut extras)?;
+    body.push(base_visual(&prefix));
     Ok(ArmMjcf {
         body,
         actuators,
@@ -418,6 +419,10 @@ fn link_contents(
             .attr("name", format!("{prefix}{}", child.name));
         if joint.joint_type != JointType::Fixed {
             cb.push(joint_element(spec, joint, extras.timestep));
+            if joint.joint_type != JointType::Prismatic && !is_finger(&child.name) {
+                cb.children
+                    .extend(servo_visuals(&format!("{prefix}{}", joint.name)));
+            }
             let jname = format!("{prefix}{}", joint.name);
             match &joint.mimic {
                 _ if is_elastomer(joint) => {}
@@ -444,6 +449,43 @@ fn link_contents(
         body.push(link_contents(spec, robot, child, cb, extras)?);
     }
     Ok(body)
+}
+
+/// A finger, jaw or pad link: their geometry is the grasp's and stays as the URDF has it.
+fn is_finger(link: &str) -> bool {
+    link.contains("finger") || link.contains("jaw") || link.ends_with("_pad")
+}
+
+/// Visual-only geoms of an STS3215 at a revolute joint (the child frame's origin, the
+/// joint axis along z): the black servo hub and its light output horn, so the arm
+/// reads as servos joined by white printed links. Class `visual`: no contacts, no mass.
+fn servo_visuals(joint: &str) -> [Element; 2] {
+    [
+        Element::new("geom")
+            .attr("name", format!("{joint}_servo_visual"))
+            .attr("class", "visual")
+            .attr("type", "cylinder")
+            .attr("size", "0.0165 0.0125")
+            .attr("rgba", "0.08 0.08 0.09 1"),
+        Element::new("geom")
+            .attr("name", format!("{joint}_horn_visual"))
+            .attr("class", "visual")
+            .attr("type", "cylinder")
+            .attr("pos", "0 0 0.0135")
+            .attr("size", "0.0105 0.0012")
+            .attr("rgba", "0.7 0.7 0.72 1"),
+    ]
+}
+
+/// The SO-101's base: a dark round mount under the printed base block (visual only).
+fn base_visual(prefix: &str) -> Element {
+    Element::new("geom")
+        .attr("name", format!("{prefix}base_mount_visual"))
+        .attr("class", "visual")
+        .attr("type", "cylinder")
+        .attr("pos", "0.0137 0 0.0035")
+        .attr("size", "0.058 0.0035")
+        .attr("rgba", "0.12 0.12 0.13 1")
 }
 
 /// Vertical field of view of the wrist cameras (IMX335 module with a wide lens).

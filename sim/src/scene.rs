@@ -65,6 +65,22 @@ pub struct ObjectSpec {
     /// How it breaks or deforms (none: it is rigid and unbreakable).
     #[serde(default)]
     pub damage: Option<crate::damage::DamageModel>,
+    /// Visual-only decoration drawn on it (no contacts, no mass).
+    #[serde(default)]
+    pub look: Look,
+}
+
+/// What an object looks like beyond its colour: visual-only geoms on its body.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Look {
+    /// Just the shape in its colour.
+    #[default]
+    Plain,
+    /// A jar (a cylinder): a screw lid on top and a paper label round the middle.
+    Jar,
+    /// A waffle (a box): a raised grid on its top and bottom faces.
+    Waffle,
 }
 
 fn default_friction() -> f64 {
@@ -187,7 +203,7 @@ impl FixtureSpec {
                         .attr("class", "static")
                         .attr("pos", nums(&[centre[0], centre[1], base_height / 2.0]))
                         .attr("size", nums(&[hx, hy, base_height / 2.0]))
-                        .attr("rgba", "0.6 0.55 0.45 1"),
+                        .attr("rgba", "0.55 0.55 0.56 1"),
                 ];
                 for (k, (sx, sy)) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)]
                     .iter()
@@ -207,7 +223,7 @@ impl FixtureSpec {
                                 ]),
                             )
                             .attr("size", nums(&[0.004, 0.004, lid_clearance / 2.0]))
-                            .attr("rgba", "0.6 0.55 0.45 1"),
+                            .attr("rgba", "0.55 0.55 0.56 1"),
                     );
                 }
                 // the lid hinges on the back edge; its plate and tab reach towards -x
@@ -231,7 +247,7 @@ impl FixtureSpec {
                                 .attr("pos", nums(&[-hx, 0.0, 0.0]))
                                 .attr("size", nums(&[hx, hy, 0.002]))
                                 .attr("mass", "0.02")
-                                .attr("rgba", "0.7 0.65 0.55 1"),
+                                .attr("rgba", "0.66 0.66 0.67 1"),
                         )
                         .child(
                             Element::new("geom")
@@ -244,7 +260,7 @@ impl FixtureSpec {
                                 )
                                 .attr("size", nums(&[0.012, 0.015, 0.002]))
                                 .attr("mass", "0.002")
-                                .attr("rgba", "0.7 0.65 0.55 1"),
+                                .attr("rgba", "0.66 0.66 0.67 1"),
                         ),
                 );
                 out
@@ -367,6 +383,17 @@ impl ObjectSpec {
         if let Some(d) = &self.damage {
             d.validate().map_err(|e| bad(e.to_string()))?;
         }
+        match (self.look, &self.shape) {
+            (Look::Plain, _)
+            | (Look::Jar, Shape::Cylinder { .. })
+            | (Look::Waffle, Shape::Box { .. }) => {}
+            (look, _) => {
+                return Err(bad(format!(
+                    "look `{look:?}` needs a {} shape",
+                    if look == Look::Jar { "cylinder" } else { "box" }
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -389,7 +416,91 @@ impl ObjectSpec {
         if !self.fixed {
             body.push(Element::new("freejoint").attr("name", format!("{}_free", self.name)));
         }
-        body.child(geom)
+        body.push(geom);
+        body.children.extend(self.look_elements());
+        body
+    }
+
+    /// The visual-only geoms of [`ObjectSpec::look`] (class `visual`).
+    fn look_elements(&self) -> Vec<Element> {
+        let g = |suffix: &str, kind: &str, pos: [f64; 3], size: &[f64], rgba: &str| {
+            Element::new("geom")
+                .attr("name", format!("{}_{suffix}_visual", self.name))
+                .attr("class", "visual")
+                .attr("type", kind)
+                .attr("pos", nums(&pos))
+                .attr("size", nums(size))
+                .attr("rgba", rgba)
+        };
+        match (self.look, &self.shape) {
+            (Look::Jar, Shape::Cylinder { radius, height }) => {
+                let (r, hz) = (*radius, height / 2.0);
+                vec![
+                    // a gold screw lid standing 5 mm proud of the glass
+                    g(
+                        "lid",
+                        "cylinder",
+                        [0.0, 0.0, hz - 0.004],
+                        &[r * 1.04, 0.009],
+                        "0.78 0.62 0.25 1",
+                    ),
+                    g(
+                        "lid_top",
+                        "cylinder",
+                        [0.0, 0.0, hz + 0.005],
+                        &[r * 0.9, 0.0008],
+                        "0.86 0.72 0.34 1",
+                    ),
+                    // a cream paper label round the middle
+                    g(
+                        "label",
+                        "cylinder",
+                        [0.0, 0.0, -0.1 * hz],
+                        &[r * 1.006, 0.35 * hz],
+                        "0.93 0.9 0.8 1",
+                    ),
+                ]
+            }
+            (Look::Waffle, Shape::Box { size }) => {
+                let (hx, hy, hz) = (size[0] / 2.0, size[1] / 2.0, size[2] / 2.0);
+                let mut out = vec![];
+                let rgba = "0.78 0.55 0.22 1";
+                for side in [1.0, -1.0] {
+                    let z = side * (hz + 0.0006);
+                    // ridges 11 mm apart both ways, as on a Belgian waffle
+                    let (nx, ny) = (
+                        (size[0] / 0.011).round() as i32,
+                        (size[1] / 0.011).round() as i32,
+                    );
+                    for i in 1..nx {
+                        let x = -hx + i as f64 * size[0] / nx as f64;
+                        let tag =
+                            format!("ridge_x{i}_{}", if side > 0.0 { "top" } else { "bottom" });
+                        out.push(g(
+                            &tag,
+                            "box",
+                            [x, 0.0, z],
+                            &[0.0012, hy * 0.97, 0.0008],
+                            rgba,
+                        ));
+                    }
+                    for j in 1..ny {
+                        let y = -hy + j as f64 * size[1] / ny as f64;
+                        let tag =
+                            format!("ridge_y{j}_{}", if side > 0.0 { "top" } else { "bottom" });
+                        out.push(g(
+                            &tag,
+                            "box",
+                            [0.0, y, z],
+                            &[hx * 0.97, 0.0012, 0.0008],
+                            rgba,
+                        ));
+                    }
+                }
+                out
+            }
+            _ => vec![],
+        }
     }
 }
 
@@ -400,8 +511,12 @@ pub struct SceneSpec {
     pub arms: Vec<ArmSpec>,
     pub objects: Vec<ObjectSpec>,
     pub fixtures: Vec<FixtureSpec>,
-    /// Largest image any camera will be asked for (sets MuJoCo's offscreen buffer).
+    /// The offscreen buffer size written to the MJCF (`offwidth`, `offheight`) for
+    /// viewers of an exported scene; [`crate::camera::CameraRig`] sizes its own buffer
+    /// to the image it is asked for.
     pub max_image: (u32, u32),
+    /// Rendering quality (multisampling, shadows, round-shape detail).
+    pub render: crate::camera::RenderSpec,
     pub timestep: f64,
     /// Gravity (m/s^2).
     pub gravity: [f64; 3],
@@ -427,6 +542,7 @@ impl SceneSpec {
             objects: vec![],
             fixtures: vec![],
             max_image: DEFAULT_IMAGE,
+            render: crate::camera::RenderSpec::default(),
             timestep: TIMESTEP,
             gravity: [0.0, 0.0, -9.81],
             tactile: true,
@@ -468,6 +584,7 @@ impl SceneSpec {
                 });
             }
         }
+        self.render.validate()?;
         let (w, h) = self.max_image;
         let mut root = Element::new("mujoco").attr("model", "haptic-twin");
         root.children
@@ -479,7 +596,13 @@ impl SceneSpec {
                         .attr("offwidth", w.max(DEFAULT_IMAGE.0))
                         .attr("offheight", h.max(DEFAULT_IMAGE.1)),
                 )
-                .child(Element::new("quality").attr("shadowsize", "2048"))
+                .child(
+                    Element::new("quality")
+                        .attr("offsamples", self.render.samples)
+                        .attr("shadowsize", self.render.shadow_size)
+                        .attr("numslices", self.render.slices)
+                        .attr("numstacks", (self.render.slices / 2).max(4)),
+                )
                 .child(
                     Element::new("headlight")
                         .attr("ambient", "0.25 0.25 0.25")
@@ -507,9 +630,24 @@ impl SceneSpec {
                         .attr("texrepeat", "8 8"),
                 )
                 .child(
+                    Element::new("texture")
+                        .comment("a light wood-grey table top with faint random marks")
+                        .attr("name", "table_top")
+                        .attr("type", "2d")
+                        .attr("builtin", "flat")
+                        .attr("mark", "random")
+                        .attr("random", "0.08")
+                        .attr("rgb1", "0.62 0.56 0.48")
+                        .attr("markrgb", "0.5 0.44 0.37")
+                        .attr("width", "256")
+                        .attr("height", "256"),
+                )
+                .child(
                     Element::new("material")
                         .attr("name", "table")
-                        .attr("rgba", "0.52 0.46 0.4 1"),
+                        .attr("texture", "table_top")
+                        .attr("texrepeat", "4 4")
+                        .attr("texuniform", "true"),
                 ),
         );
         let mut world = Element::new("worldbody");
@@ -519,7 +657,7 @@ impl SceneSpec {
                 .attr("pos", "0.3 0.4 1.6")
                 .attr("dir", "-0.1 -0.25 -1")
                 .attr("diffuse", "0.45 0.45 0.45")
-                .attr("castshadow", "true"),
+                .attr("castshadow", self.render.shadows.to_string()),
         );
         world.push(
             Element::new("geom")
@@ -620,6 +758,16 @@ pub fn defaults() -> Element {
                     .attr("contype", "1")
                     .attr("conaffinity", "6")
                     .attr("friction", "0.8 0.005 0.0001"),
+            ),
+        )
+        .child(
+            Element::new("default").attr("class", "visual").child(
+                Element::new("geom")
+                    .comment("visual-only shapes: drawn by cameras, no contacts, no mass")
+                    .attr("contype", "0")
+                    .attr("conaffinity", "0")
+                    .attr("group", "2")
+                    .attr("mass", "0"),
             ),
         )
         .child(

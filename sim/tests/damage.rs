@@ -25,6 +25,7 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
         rgba: [0.9, 0.9, 0.8, 1.0],
         fixed: false,
         damage: None,
+        look: Default::default(),
     }
 }
 

@@ -270,6 +270,7 @@ fn a_held_50_g_box_loads_both_pads_alike() {
         rgba: [0.2, 0.5, 0.9, 1.0],
         fixed: false,
         damage: None,
+        look: Default::default(),
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut tac = TactileArray::new(&twin, TactileConfig::default()).unwrap();

@@ -427,6 +427,7 @@ fn log_events(rec: &RecordingStream, prefix: &str, record: &EpisodeRecord) -> Re
         .iter()
         .map(|ev| match ev.kind.as_str() {
             "broken" | "drop" => rerun::TextLogLevel::ERROR,
+            "phase" => rerun::TextLogLevel::INFO,
             _ => rerun::TextLogLevel::WARN,
         })
         .map(rerun::TextLogLevel::from)
