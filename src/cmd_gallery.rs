@@ -35,7 +35,7 @@ pub struct GalleryArgs {
     #[arg(long, default_value = "jar,waffles,egg", value_delimiter = ',')]
     pub tasks: Vec<String>,
     /// Tile size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "192x144")]
+    #[arg(long, default_value = "160x120")]
     pub size: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -1,12 +1,12 @@
 //! Headless camera rendering: MuJoCo's OpenGL renderer over EGL (on a machine without a
 //! GPU, Mesa's software device draws).
 //!
-//! Where the time of a frame goes (128×128, three cameras, jar scene, Mesa llvmpipe on
-//! 2 cores; `cargo run --release -p haptic-sim --example render_profile`): see
-//! `sim/README.md`'s rendering table. In short, the cost was the 2048² shadow map drawn
-//! for every frame, 4× multisampling of a 640×480 offscreen buffer (cleared and resolved
-//! whole for a 128×128 image), and a new GL context, MuJoCo context (fonts, textures,
-//! meshes) and EGL display per episode. So:
+//! Where the time of a frame goes (128×128, three cameras, Mesa llvmpipe on 2 cores;
+//! `cargo run --release -p haptic-sim --example render_profile`): see the README's
+//! "Cameras" table. In short: the 2048² shadow map drawn for every frame was most of
+//! it, then the facets of MuJoCo's round shapes (28 slices), then 4× multisampling;
+//! the 640×480 buffer cost little (MuJoCo draws only the viewport), and the new GL and
+//! MuJoCo contexts of every episode a quarter to half a second each. So:
 //! - the offscreen buffer is sized to the requested image ([`CameraRig::new`]);
 //! - quality costs are the scene's [`RenderSpec`] (a scenario's `[render]` table), off
 //!   by default where a 128×128 policy image does not need them;
