@@ -192,6 +192,9 @@ pub fn encode_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, Datase
     let mut enc = png::Encoder::new(&mut out, width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
+    // fdeflate's fast mode: the dataset's images are many and small, and with the
+    // default (`Balanced`) encoding took 4x as long as rendering them (dataset bench)
+    enc.set_compression(png::Compression::Fast);
     let mut w = enc
         .write_header()
         .map_err(|e| DatasetError::Invalid(format!("png: {e}")))?;
