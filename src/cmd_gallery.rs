@@ -129,7 +129,7 @@ fn render_ticks(s: &Scenario, seed: u64, ticks: &[usize], w: u32, h: u32) -> Res
         .iter()
         .flat_map(|t| {
             let found = shots.iter().find(|(k, _)| k == t);
-            CAMERAS.iter().enumerate().map(move |(c, _)| {
+            (0..CAMERAS.len()).map(move |c| {
                 found
                     .map(|(_, imgs)| imgs[c].clone())
                     .with_context(|| format!("{}: tick {t} was not rendered", s.name))

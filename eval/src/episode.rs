@@ -72,7 +72,8 @@ pub struct EpisodeEvent {
     /// Index of the frame it happened in.
     pub frame: usize,
     /// `slip`, `drop`, `damaged`, `broken`, `deformed`, or `phase` (the scripted
-    /// expert starting `reach`, `grasp`, `lift`, `carry`, `place` or `release`).
+    /// expert starting `reach`, `approach` (straight in from the pre-grasp standoff),
+    /// `grasp`, `lift`, `carry`, `place` or `release`).
     pub kind: String,
     pub detail: String,
 }

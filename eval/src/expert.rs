@@ -446,6 +446,7 @@ pub fn run_expert_hooked(
     // reach: first to the pre-grasp, then straight in
     run.phase("reach");
     run.move_joints_to(pre)?;
+    run.phase("approach");
     run.move_to(grasp, false)?;
     // grasp: close until the pads carry the force goal (or the fault's squeeze)
     run.phase("grasp");

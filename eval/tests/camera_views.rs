@@ -90,16 +90,24 @@ fn top_sees_the_object_throughout_and_the_right_wrist_sees_it_from_reach_to_rele
         "at the grasp (frame {grasp}) the jar covers {:.1}% of wrist_right",
         100.0 * at_grasp
     );
-    // between reach and release, the jar stays in the wrist camera's view
+    // from the pre-grasp standoff (7 cm out, the end of the reach's swing from the
+    // start pose, where the gripper still points straight ahead) to the release, the
+    // jar is in the wrist camera's view on every frame
     let (from, to) = (
-        phase_start(&phases, "reach"),
+        phase_start(&phases, "approach"),
         phase_start(&phases, "release"),
     );
     let unseen: Vec<usize> = (from..to).filter(|k| rows[*k].1 == 0.0).collect();
     assert!(
-        unseen.len() * 20 <= to - from,
-        "the jar is out of wrist_right's view on {} of frames {from}..{to}: {unseen:?}",
-        unseen.len()
+        unseen.is_empty(),
+        "the jar is out of wrist_right's view on frames {unseen:?} of {from}..{to}"
+    );
+    // and during the swing it comes into view well before the standoff
+    let reach = phase_start(&phases, "reach");
+    let first = (reach..from).find(|k| rows[*k].1 > 0.0);
+    assert!(
+        first.is_some_and(|k| k < from - (from - reach) / 4),
+        "the jar first shows in wrist_right at frame {first:?} of the reach {reach}..{from}"
     );
 }
 
@@ -139,13 +147,15 @@ fn camera_images_are_the_same_bytes_for_one_and_two_jobs() {
     }
     let images = |root: &PathBuf| {
         let ds = Dataset::open(root).unwrap();
-        (0..ds.episodes().len())
-            .flat_map(|i| {
-                let ep = ds.episode(i, None).unwrap();
-                ["top", "wrist_left", "wrist_right"]
-                    .map(|c| ep.images(&format!("observation.images.{c}")).unwrap())
-            })
-            .collect::<Vec<_>>()
+        let mut out = vec![];
+        for i in 0..ds.episodes().len() {
+            let ep = ds.episode(i, None).unwrap();
+            for c in ["top", "wrist_left", "wrist_right"] {
+                let frames = ep.images(&format!("observation.images.{c}")).unwrap();
+                out.push(frames.iter().map(|b| b.to_vec()).collect::<Vec<Vec<u8>>>());
+            }
+        }
+        out
     };
     let (ia, ib) = (images(&a), images(&b));
     assert_eq!(ia.len(), 6);

@@ -84,19 +84,19 @@ fn main() -> haptic_sim::Result<()> {
             }
         }
         let n = (frames * 3) as f64;
+        let both = format!("{:.2}*", 1e3 * draw / n);
         println!(
-            "{:<52} {:>7.2} {:>7.2} {:>7} {:>7} {:>9.1}",
+            "{:<52} {:>7.2} {:>7.2} {both:>7} {:>7} {:>9.1}",
             "before: MjRenderer, 640x480 buffer, 4x MSAA, shadows",
             1e3 * (upd + draw) / n,
             1e3 * upd / n,
-            format!("{:.2}*", 1e3 * draw / n),
             "*",
             1e3 * setup
         );
     }
 
     let full = RenderSpec::presentation();
-    let variants: Vec<(&str, RenderSpec, (u32, u32))> = vec![
+    let variants: [(&str, RenderSpec, (u32, u32)); 5] = [
         (
             "rig: 640x480 buffer, 4x MSAA, shadows 2048",
             full,

@@ -337,7 +337,7 @@ fn context_key(m: &MjModel) -> u64 {
     // SAFETY: `mjVisual` is a plain C struct of floats and ints (no padding).
     eat(unsafe {
         std::slice::from_raw_parts(
-            (vis as *const _ as *const u8).cast::<u8>(),
+            std::ptr::from_ref(vis).cast::<u8>(),
             std::mem::size_of_val(vis),
         )
     });
@@ -512,7 +512,7 @@ impl CameraRig {
         for r in self.buffer.chunks_exact(row).rev() {
             for px in r.chunks_exact(3) {
                 // MuJoCo writes segid + 1 in the low 24 bits (r, g, b); 0 is background
-                let v = px[0] as usize | (px[1] as usize) << 8 | (px[2] as usize) << 16;
+                let v = (px[0] as usize) | ((px[1] as usize) << 8) | ((px[2] as usize) << 16);
                 out.push(v.checked_sub(1).and_then(|s| geoms.get(s)).and_then(|g| {
                     (g.objtype == MjtObj::mjOBJ_GEOM as i32 && g.objid >= 0)
                         .then_some(g.objid as u32)
