@@ -165,6 +165,7 @@ fn pads_on_off_case(seconds: f64, grip: f64) -> Result<serde_json::Value> {
             fixed: false,
             damage: None,
             surface: None,
+            look: Default::default(),
         }]);
         let mut twin = Twin::new(&spec)?;
         let mut q = twin.joint_positions(Side::Right)?;

@@ -207,6 +207,7 @@ fn squeeze_box_to_saturation(limit: f64, expected_stall: f64) {
         fixed: false,
         damage: None,
         surface: None,
+        look: Default::default(),
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut q = twin.joint_positions(Side::Right).unwrap();

@@ -39,6 +39,9 @@ pub struct Scenario {
     /// Robot settings of the rig (servo configuration).
     #[serde(default)]
     pub robot: RobotSettings,
+    /// Camera rendering quality (`[render]`; all costs off by default).
+    #[serde(default)]
+    pub render: haptic_sim::camera::RenderSpec,
     /// Where the file was read from.
     #[serde(skip)]
     pub path: PathBuf,
@@ -296,6 +299,7 @@ impl Scenario {
         for arm in &mut spec.arms {
             arm.gripper_torque_limit = self.robot.gripper_torque_limit;
         }
+        spec.render = self.render;
         spec
     }
 }

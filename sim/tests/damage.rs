@@ -26,6 +26,7 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
         fixed: false,
         damage: None,
         surface: None,
+        look: Default::default(),
     }
 }
 
