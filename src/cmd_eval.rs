@@ -13,7 +13,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// `haptic-twin eval`.
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Policies, comma-separated: `expert`, a checkpoint folder, or LABEL=SPEC.
+    /// Policies, comma-separated: `expert`, a checkpoint folder, a policy server
+    /// `ws://HOST:PORT` (the openpi WebSocket protocol), or LABEL=SPEC.
     #[arg(long, required = true, value_delimiter = ',')]
     pub policy: Vec<String>,
     /// Scenarios (names or TOML paths), comma-separated; the table's columns.
@@ -49,6 +50,14 @@ pub struct EvalArgs {
     /// Gates, TASK=RATE (0..1 or N%); the exit code is non-zero when a policy misses one.
     #[arg(long, value_delimiter = ',')]
     pub min_success: Vec<String>,
+    /// API key for `ws://` policies (a file; its first line is sent as
+    /// `Authorization: Api-Key KEY`).
+    #[arg(long)]
+    pub api_key_file: Option<PathBuf>,
+    /// `ws://` policies: a request without a reply by then ends the trial as
+    /// `policy_error: timeout` (ms).
+    #[arg(long, default_value_t = 5000)]
+    pub policy_timeout_ms: u64,
     /// Where to log every trial for Rerun (a file, or a running viewer).
     #[command(flatten)]
     pub rerun: crate::cmd_rerun::RerunTarget,
@@ -63,11 +72,22 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
         .collect::<Result<Vec<_>, _>>()?;
     crate::cmd_rerun::check_target(&a.rerun)?;
     let mut logger = crate::cmd_rerun::open_logger(&a.rerun)?;
+    let api_key = a
+        .api_key_file
+        .as_deref()
+        .map(crate::cmd_serve::read_key)
+        .transpose()?;
     let policies = a
         .policy
         .iter()
-        .map(|s| PolicySpec::parse(s))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|s| {
+            if s.contains("ws://") || s.contains("wss://") {
+                crate::cmd_serve::remote_spec(s, api_key.as_deref(), a.policy_timeout_ms)
+            } else {
+                Ok(PolicySpec::parse(s)?)
+            }
+        })
+        .collect::<Result<Vec<_>>>()?;
     let mode: Mode = a.mode.parse()?;
     let jobs = a
         .jobs

@@ -21,6 +21,7 @@ mod cmd_dataset;
 mod cmd_eval;
 mod cmd_reproduce;
 mod cmd_rerun;
+mod cmd_serve;
 mod cmd_train;
 mod scenario_arg;
 
@@ -99,6 +100,12 @@ enum Command {
     /// The paper's whole pipeline: dataset, rewards, baseline, teacher, student,
     /// evaluation in sync and async modes, and our tables beside the paper's.
     Reproduce(cmd_reproduce::ReproduceArgs),
+    /// Serve a checkpoint over the openpi WebSocket protocol (msgpack + numpy arrays)
+    /// for openpi-client, `eval --policy ws://…` or any client of the protocol.
+    Serve(cmd_serve::ServeArgs),
+    /// Time `serve` on loopback: one request's round trip against the model's own
+    /// inference time, as a ratio.
+    ServeBench(cmd_serve::ServeBenchArgs),
     /// Replay a dataset episode for the Rerun viewer (3D, tactile maps, plots, rewards).
     View(cmd_rerun::ViewArgs),
     /// Measure physics throughput (prints a table, or JSON).
@@ -291,6 +298,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Eval(a) => return cmd_eval::run(&a),
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
         Command::View(a) => cmd_rerun::view(&a)?,
+        Command::Serve(a) => cmd_serve::run(&a)?,
+        Command::ServeBench(a) => cmd_serve::bench(&a)?,
     }
     Ok(ExitCode::SUCCESS)
 }

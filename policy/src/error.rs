@@ -90,6 +90,16 @@ pub enum PolicyError {
         #[source]
         source: candle_core::Error,
     },
+    /// A remote policy (another process, over a network protocol) failed to answer:
+    /// `reason` is a short name (`timeout`, `closed`, `server_error`, `bad_reply`,
+    /// `bad_actions`, `connect`), `message` the details.
+    #[error("{reason}: {message}")]
+    Remote {
+        /// Short name of what went wrong.
+        reason: String,
+        /// What happened, naming the server.
+        message: String,
+    },
     /// A tensor operation failed (a bug or a shape the checks above missed).
     #[error("tensor operation failed: {0}")]
     Candle(#[from] candle_core::Error),

@@ -32,7 +32,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use runner::{FailureKind, LoopConfig, Mode, TrialResult, TrialRun, TrialTiming};
+pub use runner::{FailureKind, LoopConfig, Mode, RoundTrip, TrialResult, TrialRun, TrialTiming};
 pub use spec::{Driver, PolicyMaker, PolicySpec};
 pub use stats::{PairedTest, Z_95, mcnemar_exact, wilson};
 

@@ -157,12 +157,12 @@ pub fn table_csv(r: &EvalReport) -> String {
 /// Every trial as CSV.
 pub fn trials_csv(r: &EvalReport) -> String {
     let mut s = String::from(
-        "policy,task,trial,seed,success,failure,reason,peak_force_n,steps,chunks,clamped,reward,qpos_hash\n",
+        "policy,task,trial,seed,success,failure,reason,peak_force_n,steps,chunks,clamped,reward,qpos_hash,latency_ms,round_trip_mean_ms,round_trip_max_ms\n",
     );
     for t in &r.trials {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{:.4},{},{},{},{},{:016x}",
+            "{},{},{},{},{},{},{},{:.4},{},{},{},{},{:016x},{},{},{}",
             csv_field(&t.policy),
             csv_field(&t.task),
             t.trial,
@@ -175,7 +175,12 @@ pub fn trials_csv(r: &EvalReport) -> String {
             t.chunks,
             t.clamped,
             t.reward.map_or(String::new(), |v| format!("{v:.6}")),
-            t.qpos_hash
+            t.qpos_hash,
+            r.settings.loop_cfg.latency_ms,
+            t.round_trip_ms
+                .map_or(String::new(), |rt| format!("{:.3}", rt.mean_ms)),
+            t.round_trip_ms
+                .map_or(String::new(), |rt| format!("{:.3}", rt.max_ms)),
         );
     }
     s

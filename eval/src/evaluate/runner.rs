@@ -152,11 +152,14 @@ pub enum FailureKind {
     InvalidAction,
     /// The physics diverged under the policy's commands.
     Unstable,
+    /// A remote policy did not answer usably (timeout, closed, server error,
+    /// garbage or misshapen actions).
+    PolicyError,
 }
 
 impl FailureKind {
     /// Every kind, in report order.
-    pub const ALL: [FailureKind; 7] = [
+    pub const ALL: [FailureKind; 8] = [
         FailureKind::Damage,
         FailureKind::Drop,
         FailureKind::Slip,
@@ -164,6 +167,7 @@ impl FailureKind {
         FailureKind::Timeout,
         FailureKind::InvalidAction,
         FailureKind::Unstable,
+        FailureKind::PolicyError,
     ];
 
     /// The snake_case name used in reports.
@@ -176,6 +180,7 @@ impl FailureKind {
             FailureKind::Timeout => "timeout",
             FailureKind::InvalidAction => "invalid_action",
             FailureKind::Unstable => "unstable",
+            FailureKind::PolicyError => "policy_error",
         }
     }
 }
@@ -206,6 +211,21 @@ pub struct TrialResult {
     /// FNV-1a digest of `qpos` at every control tick.
     #[serde(serialize_with = "hex")]
     pub qpos_hash: u64,
+    /// Remote policies: the measured wall-clock round trip per request (ms), mean
+    /// and largest, beside the simulated latency the loop applied. Measured, so not
+    /// the same from run to run (`None` for local policies and the expert).
+    pub round_trip_ms: Option<RoundTrip>,
+}
+
+/// Measured round trips of a trial's requests to a remote policy (ms).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RoundTrip {
+    /// Requests answered or failed.
+    pub requests: usize,
+    pub mean_ms: f64,
+    pub max_ms: f64,
+    /// The simulated latency the loop applied (`--latency-ms`).
+    pub simulated_ms: f64,
 }
 
 fn hex<S: serde::Serializer>(v: &u64, s: S) -> std::result::Result<S::Ok, S::Error> {
@@ -294,6 +314,7 @@ fn run_expert_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
             clamped: 0,
             reward: None,
             qpos_hash: outcome.qpos_hash,
+            round_trip_ms: None,
         },
         reward_input,
         timing: TrialTiming {
@@ -354,21 +375,33 @@ struct Loop<'a> {
     chunks: usize,
     clamped: usize,
     timing: TrialTiming,
+    /// Wall-clock time of each `Policy::act` (ms).
+    round_trips: Vec<f64>,
 }
 
 impl Loop<'_> {
-    /// Asks the policy for a chunk from the current observation.
-    fn request(&mut self, tick: usize, latency: usize) -> Result<()> {
+    /// Asks the policy for a chunk from the current observation. `Ok(Some(reason))`:
+    /// a remote policy failed to answer, which ends the trial.
+    fn request(&mut self, tick: usize, latency: usize, remote: bool) -> Result<Option<String>> {
         let t0 = Instant::now();
         let obs = self
             .ep
             .observation(self.inputs, self.plan.task_index, self.rig.as_mut())?;
-        let chunk = self.policy.act(&obs).map_err(|e| {
-            EvalError::Invalid(format!(
-                "policy `{}` on {} seed {}: {e}",
-                self.plan.label, self.plan.scenario.name, self.plan.seed
-            ))
-        })?;
+        let t_act = Instant::now();
+        let answer = self.policy.act(&obs);
+        self.round_trips.push(t_act.elapsed().as_secs_f64() * 1e3);
+        let chunk = match answer {
+            Ok(c) => c,
+            Err(e @ haptic_policy::PolicyError::Remote { .. }) if remote => {
+                return Ok(Some(format!("policy_error: {e}")));
+            }
+            Err(e) => {
+                return Err(EvalError::Invalid(format!(
+                    "policy `{}` on {} seed {}: {e}",
+                    self.plan.label, self.plan.scenario.name, self.plan.seed
+                )));
+            }
+        };
         self.timing.inference_s += t0.elapsed().as_secs_f64();
         if chunk.action_dim != BIMANUAL_DOF || chunk.actions.len() != chunk.chunk_len * BIMANUAL_DOF
         {
@@ -390,7 +423,7 @@ impl Loop<'_> {
             obs_tick: tick,
             actions,
         });
-        Ok(())
+        Ok(None)
     }
 
     /// Moves an arrived chunk into the queue (see the module documentation).
@@ -518,6 +551,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
             physics_s: setup_s,
             inference_s: 0.0,
         },
+        round_trips: vec![],
     };
     let latency = plan.loop_cfg.latency_ticks(plan.scenario.control_hz);
     let mut watch = GraspWatch::default();
@@ -525,12 +559,16 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
     let mut closing = vec![];
     let mut invalid: Option<String> = None;
     let mut unstable: Option<String> = None;
+    let mut policy_error: Option<String> = None;
     let mut settled = 0;
     let mut tick = 0;
     let mut outcome = None;
     while !lp.ep.timed_out() {
-        if lp.wants_chunk() {
-            lp.request(tick, latency)?;
+        if lp.wants_chunk()
+            && let Some(msg) = lp.request(tick, latency, maker.remote)?
+        {
+            policy_error = Some(msg);
+            break;
         }
         if lp.pending.as_ref().is_some_and(|p| p.arrive <= tick) {
             lp.merge(tick);
@@ -582,7 +620,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
         Some(o) => o,
         None => lp.ep.judge(watch.drop, watch.slip)?,
     };
-    if let Some(msg) = invalid.or(unstable.clone()) {
+    if let Some(msg) = invalid.or(unstable.clone()).or(policy_error.clone()) {
         outcome.success = false;
         outcome.reason = msg;
     }
@@ -592,6 +630,15 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
     if unstable.is_some() {
         failure = Some(FailureKind::Unstable);
     }
+    if policy_error.is_some() {
+        failure = Some(FailureKind::PolicyError);
+    }
+    let round_trip_ms = (maker.remote && !lp.round_trips.is_empty()).then(|| RoundTrip {
+        requests: lp.round_trips.len(),
+        mean_ms: lp.round_trips.iter().sum::<f64>() / lp.round_trips.len() as f64,
+        max_ms: lp.round_trips.iter().copied().fold(0.0, f64::max),
+        simulated_ms: plan.loop_cfg.latency_ms,
+    });
     if tactile.is_empty() {
         // a trial that ended before its first tick still gives the reward a frame
         tactile.push(lp.ep.tactile_maps().0);
@@ -623,6 +670,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
             clamped: lp.clamped,
             reward: None,
             qpos_hash: outcome.qpos_hash,
+            round_trip_ms,
         },
         reward_input,
         timing: lp.timing,

@@ -25,13 +25,27 @@ pub struct PolicyMaker {
     /// when it takes any task (its task index is then the scenario's position in
     /// the evaluation).
     pub tasks: Option<Vec<String>>,
+    /// A policy in another process (a server): each trial reports its measured
+    /// round trips, and a [`haptic_policy::PolicyError::Remote`] from it ends
+    /// only that trial (`policy_error`).
+    pub remote: bool,
     make: Arc<MakePolicy>,
 }
 
 impl PolicyMaker {
     /// A maker from a function (in-test policies, remote policies).
     pub fn new(tasks: Option<Vec<String>>, make: Arc<MakePolicy>) -> Self {
-        Self { tasks, make }
+        Self {
+            tasks,
+            remote: false,
+            make,
+        }
+    }
+
+    /// Marks the policy as remote (see [`PolicyMaker::remote`]).
+    pub fn into_remote(mut self) -> Self {
+        self.remote = true;
+        self
     }
 
     /// A [`FlowPolicy`] from a checkpoint folder. The folder's `model.json` is read
@@ -49,6 +63,7 @@ impl PolicyMaker {
         };
         Ok(Self {
             tasks: Some(tasks),
+            remote: false,
             make: Arc::new(make),
         })
     }
@@ -76,6 +91,7 @@ impl fmt::Debug for PolicyMaker {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("PolicyMaker")
             .field("tasks", &self.tasks)
+            .field("remote", &self.remote)
             .finish_non_exhaustive()
     }
 }
@@ -120,7 +136,7 @@ impl PolicySpec {
         }
         if spec.contains("://") {
             return Err(EvalError::Invalid(format!(
-                "--policy `{spec}`: remote policies are not supported yet (give `expert` or a checkpoint folder)"
+                "--policy `{spec}`: remote policies (ws://HOST:PORT) are built by `haptic-twin eval` (haptic_remote::RemotePolicy behind PolicyMaker::new(..).into_remote()); here give `expert` or a checkpoint folder"
             )));
         }
         let dir = PathBuf::from(spec);
