@@ -124,9 +124,15 @@ pub fn metadata(policy: &FlowPolicy, source: &str) -> Metadata {
         task_names: cfg.tasks.iter().map(|t| t.name.clone()).collect(),
         model: vec![
             ("kind".into(), format!("{:?}", cfg.kind).to_lowercase()),
-            ("obs_mode".into(), format!("{:?}", cfg.obs_mode).to_lowercase()),
+            (
+                "obs_mode".into(),
+                format!("{:?}", cfg.obs_mode).to_lowercase(),
+            ),
             ("checkpoint".into(), source.into()),
-            ("server".into(), format!("haptic-twin {}", env!("CARGO_PKG_VERSION"))),
+            (
+                "server".into(),
+                format!("haptic-twin {}", env!("CARGO_PKG_VERSION")),
+            ),
         ],
     }
 }
@@ -244,7 +250,9 @@ pub fn bench(a: &ServeBenchArgs) -> Result<()> {
     let result = (|| -> Result<(f64, f64)> {
         let mut c = Connection::open(&ClientConfig::new(&format!("ws://{addr}")))?;
         let mut obs = Observation::from_joint_state(
-            vec![0.0, -30.0, 30.0, 0.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 0.0, 50.0],
+            vec![
+                0.0, -30.0, 30.0, 0.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 0.0, 50.0,
+            ],
             0,
         );
         obs.object_pose = Some(vec![0.3, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0]);

@@ -52,7 +52,10 @@ fn python(check: &str) -> Option<PathBuf> {
     let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
     let ok = py.is_file()
         && Command::new(&py)
-            .args(["-c", "import openpi_client.websocket_client_policy, websockets"])
+            .args([
+                "-c",
+                "import openpi_client.websocket_client_policy, websockets",
+            ])
             .status()
             .is_ok_and(|s| s.success());
     if ok {
@@ -116,7 +119,11 @@ fn openpi_client_reads_metadata_gets_actions_and_needs_the_key() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/openpi_client_check.py");
     let o = Command::new(py)
         .arg(script)
-        .args([addr.ip().to_string(), addr.port().to_string(), "k-123".into()])
+        .args([
+            addr.ip().to_string(),
+            addr.port().to_string(),
+            "k-123".into(),
+        ])
         .output()
         .unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
@@ -158,7 +165,16 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
         .args(["eval", "--policy", &format!("hold=ws://127.0.0.1:{port}")])
         .arg("--scenario")
         .arg(short_jar(&d))
-        .args(["--trials", "2", "--jobs", "2", "--mode", "async", "--latency-ms", "100"])
+        .args([
+            "--trials",
+            "2",
+            "--jobs",
+            "2",
+            "--mode",
+            "async",
+            "--latency-ms",
+            "100",
+        ])
         .arg("--out")
         .arg(&out)
         .output()
@@ -179,7 +195,12 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
         assert_eq!(rt["simulated_ms"], 100.0);
     }
     let csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
-    assert!(csv.lines().next().unwrap().ends_with("latency_ms,round_trip_mean_ms,round_trip_max_ms"));
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with("latency_ms,round_trip_mean_ms,round_trip_max_ms")
+    );
     assert_eq!(csv.lines().count(), 3);
     for f in ["report.md", "table.csv", "junit.xml", "success_rate.png"] {
         assert!(out.join(f).is_file(), "missing {f}");
@@ -248,7 +269,10 @@ fn a_64_mib_frame_is_refused_without_buffering_and_the_next_client_is_served() {
     }
     assert!(text.is_empty() || text.contains("frame refused"), "{text}");
     eprintln!("64 MiB frame: send {sent:?}, error frame `{text}`");
-    assert!(served(addr), "the server stopped serving after the big frame");
+    assert!(
+        served(addr),
+        "the server stopped serving after the big frame"
+    );
     let after = peak_rss_kib(srv.0.id());
     // a server that buffered the frame would have grown by 64 MiB or more; the
     // 16 MiB bound leaves room for allocator noise without letting that through
@@ -275,7 +299,10 @@ fn misbehaving_server() -> SocketAddr {
                 let meta = codec::map(vec![
                     ("chunk_len", rmpv::Value::from(10)),
                     ("action_dim", rmpv::Value::from(12)),
-                    ("observation_keys", rmpv::Value::Array(vec![STATE.into(), TASK.into()])),
+                    (
+                        "observation_keys",
+                        rmpv::Value::Array(vec![STATE.into(), TASK.into()]),
+                    ),
                 ]);
                 let _ = ws.send(Message::binary(codec::encode(&meta)));
                 while let Ok(m) = ws.read() {
@@ -285,16 +312,19 @@ fn misbehaving_server() -> SocketAddr {
                         return;
                     }
                     let v = codec::decode(&b).unwrap();
-                    let q = NdArray::from_value(codec::get(v.as_map().unwrap(), STATE).unwrap(), STATE)
-                        .unwrap()
-                        .to_f32(STATE)
-                        .unwrap();
+                    let q =
+                        NdArray::from_value(codec::get(v.as_map().unwrap(), STATE).unwrap(), STATE)
+                            .unwrap()
+                            .to_f32(STATE)
+                            .unwrap();
                     let chunk = haptic_policy::ActionChunk {
                         chunk_len: 10,
                         action_dim: 12,
                         actions: q.repeat(10),
                     };
-                    let _ = ws.send(Message::binary(codec::encode(&protocol::reply_value(&chunk, 0.1))));
+                    let _ = ws.send(Message::binary(codec::encode(&protocol::reply_value(
+                        &chunk, 0.1,
+                    ))));
                 }
             });
         }
@@ -323,7 +353,10 @@ fn a_stalled_server_fails_its_trial_by_name_and_the_evaluation_goes_on() {
     assert_eq!(t.len(), 2, "the report keeps every trial");
     assert_eq!(t[0]["failure"], "policy_error", "{}", t[0]);
     let r = t[0]["reason"].as_str().unwrap();
-    assert!(r.starts_with("policy_error: timeout") && r.contains("300 ms"), "{r}");
+    assert!(
+        r.starts_with("policy_error: timeout") && r.contains("300 ms"),
+        "{r}"
+    );
     assert_eq!(t[1]["failure"], "timeout", "{}", t[1]);
     assert!(t[1]["round_trip_ms"]["requests"].as_u64().unwrap() >= 6);
     let policy_errors = j["cells"][0]["failures"]
@@ -358,7 +391,10 @@ fn ctrl_c_stops_the_server_cleanly_and_healthz_answers() {
         if let Some(s) = srv.0.try_wait().unwrap() {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(10), "serve did not stop on Ctrl-C");
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "serve did not stop on Ctrl-C"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(status.success(), "{status:?}");

@@ -52,7 +52,10 @@ fn remote(reason: &str, message: impl Into<String>) -> PolicyError {
 }
 
 fn is_timeout(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+    )
 }
 
 /// An open connection with the server's metadata.
@@ -70,13 +73,17 @@ impl Connection {
         if url.starts_with("wss://") {
             return Err(remote(
                 "connect",
-                format!("{url}: wss:// (TLS) is not supported; use ws:// on a trusted network or through a tunnel"),
+                format!(
+                    "{url}: wss:// (TLS) is not supported; use ws:// on a trusted network or through a tunnel"
+                ),
             ));
         }
-        let mut req = url
-            .as_str()
-            .into_client_request()
-            .map_err(|e| remote("connect", format!("{url}: not a ws://HOST:PORT address: {e}")))?;
+        let mut req = url.as_str().into_client_request().map_err(|e| {
+            remote(
+                "connect",
+                format!("{url}: not a ws://HOST:PORT address: {e}"),
+            )
+        })?;
         let host = req
             .uri()
             .host()
@@ -85,8 +92,12 @@ impl Connection {
             .to_string();
         let port = req.uri().port_u16().unwrap_or(80);
         if let Some(key) = &cfg.api_key {
-            let v = HeaderValue::from_str(&format!("Api-Key {key}"))
-                .map_err(|_| remote("connect", "the API key holds characters an HTTP header cannot"))?;
+            let v = HeaderValue::from_str(&format!("Api-Key {key}")).map_err(|_| {
+                remote(
+                    "connect",
+                    "the API key holds characters an HTTP header cannot",
+                )
+            })?;
             req.headers_mut().insert("authorization", v);
         }
         let addr = (host.as_str(), port)
@@ -104,20 +115,27 @@ impl Connection {
         let config = WebSocketConfig::default()
             .max_message_size(Some(cfg.max_message_bytes))
             .max_frame_size(Some(cfg.max_message_bytes));
-        let (ws, _) = tungstenite::client::client_with_config(req, stream, Some(config)).map_err(|e| match e {
-            tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) => {
-                let body = r
-                    .body()
-                    .as_deref()
-                    .map(|b| String::from_utf8_lossy(b).trim().to_string())
-                    .unwrap_or_default();
-                remote("refused", format!("{url}: HTTP {}: {body}", r.status()))
-            }
-            tungstenite::HandshakeError::Failure(tungstenite::Error::Io(e)) if is_timeout(&e) => {
-                remote("timeout", format!("{url}: no handshake reply within {:?}", cfg.timeout))
-            }
-            e => remote("connect", format!("{url}: WebSocket handshake failed: {e}")),
-        })?;
+        let (ws, _) = tungstenite::client::client_with_config(req, stream, Some(config)).map_err(
+            |e| match e {
+                tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) => {
+                    let body = r
+                        .body()
+                        .as_deref()
+                        .map(|b| String::from_utf8_lossy(b).trim().to_string())
+                        .unwrap_or_default();
+                    remote("refused", format!("{url}: HTTP {}: {body}", r.status()))
+                }
+                tungstenite::HandshakeError::Failure(tungstenite::Error::Io(e))
+                    if is_timeout(&e) =>
+                {
+                    remote(
+                        "timeout",
+                        format!("{url}: no handshake reply within {:?}", cfg.timeout),
+                    )
+                }
+                e => remote("connect", format!("{url}: WebSocket handshake failed: {e}")),
+            },
+        )?;
         let mut c = Self {
             ws,
             cfg: cfg.clone(),
@@ -135,8 +153,10 @@ impl Connection {
             },
         };
         let frame = c.receive("the metadata frame")?;
-        let v = codec::decode(&frame).map_err(|e| remote("bad_reply", format!("{url}: metadata: {e}")))?;
-        c.meta = Metadata::from_value(&v).map_err(|e| remote("bad_reply", format!("{url}: metadata: {e}")))?;
+        let v = codec::decode(&frame)
+            .map_err(|e| remote("bad_reply", format!("{url}: metadata: {e}")))?;
+        c.meta = Metadata::from_value(&v)
+            .map_err(|e| remote("bad_reply", format!("{url}: metadata: {e}")))?;
         Ok(c)
     }
 
@@ -149,18 +169,29 @@ impl Connection {
             if left.is_zero() {
                 return Err(remote(
                     "timeout",
-                    format!("{url}: no {what} within {} ms", self.cfg.timeout.as_millis()),
+                    format!(
+                        "{url}: no {what} within {} ms",
+                        self.cfg.timeout.as_millis()
+                    ),
                 ));
             }
             let _ = self.ws.get_mut().set_read_timeout(Some(left));
             match self.ws.read() {
                 Ok(Message::Binary(b)) => return Ok(b.to_vec()),
                 Ok(Message::Text(t)) => {
-                    return Err(remote("server_error", format!("{url}: {}", t.as_str().trim())));
+                    return Err(remote(
+                        "server_error",
+                        format!("{url}: {}", t.as_str().trim()),
+                    ));
                 }
                 Ok(Message::Close(f)) => {
                     let why = f.map(|f| f.reason.to_string()).unwrap_or_default();
-                    return Err(remote("closed", format!("{url}: the server closed the connection {why}").trim_end().to_string()));
+                    return Err(remote(
+                        "closed",
+                        format!("{url}: the server closed the connection {why}")
+                            .trim_end()
+                            .to_string(),
+                    ));
                 }
                 Ok(_) => {}
                 Err(tungstenite::Error::Io(e)) if is_timeout(&e) => {}
@@ -182,9 +213,13 @@ impl Connection {
     pub fn round_trip(&mut self, frame: Vec<u8>) -> Result<Vec<u8>, PolicyError> {
         let url = self.cfg.url.clone();
         self.ws.send(Message::binary(frame)).map_err(|e| match e {
-            tungstenite::Error::Io(e) if is_timeout(&e) => {
-                remote("timeout", format!("{url}: the request could not be sent within {} ms", self.cfg.timeout.as_millis()))
-            }
+            tungstenite::Error::Io(e) if is_timeout(&e) => remote(
+                "timeout",
+                format!(
+                    "{url}: the request could not be sent within {} ms",
+                    self.cfg.timeout.as_millis()
+                ),
+            ),
             e => remote("closed", format!("{url}: cannot send the request: {e}")),
         })?;
         self.receive("reply")
@@ -245,12 +280,17 @@ impl Policy for RemotePolicy {
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
         if self.conn.is_none() {
             let c = Connection::open(&self.cfg)?;
-            if (c.meta.chunk_len, c.meta.action_dim) != (self.meta.chunk_len, self.meta.action_dim) {
+            if (c.meta.chunk_len, c.meta.action_dim) != (self.meta.chunk_len, self.meta.action_dim)
+            {
                 return Err(remote(
                     "bad_reply",
                     format!(
                         "{}: the server now sends {}x{} chunks, it sent {}x{} before",
-                        self.cfg.url, c.meta.chunk_len, c.meta.action_dim, self.meta.chunk_len, self.meta.action_dim
+                        self.cfg.url,
+                        c.meta.chunk_len,
+                        c.meta.action_dim,
+                        self.meta.chunk_len,
+                        self.meta.action_dim
                     ),
                 ));
             }

@@ -283,7 +283,9 @@ impl NdArray {
         };
         let count = shape
             .iter()
-            .try_fold(1usize, |n, &d| n.checked_mul(d).filter(|&n| n <= MAX_ELEMENTS))
+            .try_fold(1usize, |n, &d| {
+                n.checked_mul(d).filter(|&n| n <= MAX_ELEMENTS)
+            })
             .ok_or_else(|| ProtocolError::new(key, format!("shape {shape:?} is too large")))?;
         let data = match field("data")? {
             Value::Binary(b) => b,
@@ -439,7 +441,10 @@ mod tests {
             ("a", Value::from(-3)),
             ("b", Value::F64(1.5)),
             ("c", Value::Binary(vec![1; 300])),
-            ("d", Value::Array(vec![Value::Nil, Value::from(70000u64), Value::from("x")])),
+            (
+                "d",
+                Value::Array(vec![Value::Nil, Value::from(70000u64), Value::from("x")]),
+            ),
             ("e", Value::Ext(3, vec![0; 5])),
         ]);
         assert_eq!(decode(&encode(&v)).unwrap(), v);

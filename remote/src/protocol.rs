@@ -116,15 +116,17 @@ impl Metadata {
         let int = |k: &str| -> Result<Option<usize>, ProtocolError> {
             match get(m, k) {
                 None => Ok(None),
-                Some(v) => v
-                    .as_u64()
-                    .map(|n| Some(n as usize))
-                    .ok_or_else(|| ProtocolError::new(k, format!("{}, expected an integer", codec::kind(v)))),
+                Some(v) => v.as_u64().map(|n| Some(n as usize)).ok_or_else(|| {
+                    ProtocolError::new(k, format!("{}, expected an integer", codec::kind(v)))
+                }),
             }
         };
         let strs = |k: &str| -> Vec<String> {
             match get(m, k) {
-                Some(Value::Array(a)) => a.iter().filter_map(|s| s.as_str().map(str::to_string)).collect(),
+                Some(Value::Array(a)) => a
+                    .iter()
+                    .filter_map(|s| s.as_str().map(str::to_string))
+                    .collect(),
                 _ => vec![],
             }
         };
@@ -138,7 +140,11 @@ impl Metadata {
                 .filter_map(|(k, v)| {
                     let n = codec::key_name(k)?;
                     let hw = v.as_array()?;
-                    Some((n, hw.first()?.as_u64()? as usize, hw.get(1)?.as_u64()? as usize))
+                    Some((
+                        n,
+                        hw.first()?.as_u64()? as usize,
+                        hw.get(1)?.as_u64()? as usize,
+                    ))
                 })
                 .collect(),
             _ => vec![],
@@ -200,10 +206,7 @@ pub fn observation_value(obs: &Observation, inputs: InputSpec) -> Value {
             ));
         }
     }
-    let mut m: Vec<(Value, Value)> = e
-        .into_iter()
-        .map(|(k, v)| (Value::from(k), v))
-        .collect();
+    let mut m: Vec<(Value, Value)> = e.into_iter().map(|(k, v)| (Value::from(k), v)).collect();
     m.push((Value::from(TASK), Value::from(obs.instruction.as_str())));
     Value::Map(m)
 }
@@ -229,7 +232,10 @@ impl RequestSpec {
         }
         let array = |key: &str| -> Result<NdArray, ProtocolError> {
             let v = get(m, key).ok_or_else(|| {
-                ProtocolError::new(key, "missing (the model needs it; see the metadata's observation_keys)")
+                ProtocolError::new(
+                    key,
+                    "missing (the model needs it; see the metadata's observation_keys)",
+                )
             })?;
             NdArray::from_value(v, key)
         };
@@ -350,7 +356,11 @@ pub fn reply_value(chunk: &ActionChunk, infer_ms: f64) -> Value {
 
 /// Reads a reply: `actions` must be `(chunk_len, action_dim)` floats. Non-finite
 /// values are kept (the evaluation names them as invalid actions).
-pub fn reply_chunk(v: &Value, chunk_len: usize, action_dim: usize) -> Result<ActionChunk, ProtocolError> {
+pub fn reply_chunk(
+    v: &Value,
+    chunk_len: usize,
+    action_dim: usize,
+) -> Result<ActionChunk, ProtocolError> {
     let m = codec::as_map(v, "reply")?;
     let a = get(m, ACTIONS).ok_or_else(|| ProtocolError::new(ACTIONS, "missing from the reply"))?;
     let a = NdArray::from_value(a, ACTIONS)?;

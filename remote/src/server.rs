@@ -117,8 +117,9 @@ impl Server {
                         .name(format!("client {peer}"))
                         .spawn(move || {
                             st.clients.fetch_add(1, Ordering::SeqCst);
-                            let r =
-                                std::panic::catch_unwind(AssertUnwindSafe(|| serve_client(&st, stream, peer)));
+                            let r = std::panic::catch_unwind(AssertUnwindSafe(|| {
+                                serve_client(&st, stream, peer)
+                            }));
                             if r.is_err() {
                                 log(peer, "client thread panicked; connection dropped");
                             }
@@ -129,7 +130,9 @@ impl Server {
                         Err(e) => log(peer, &format!("cannot start a thread: {e}")),
                     }
                 }
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(10)),
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_millis(10))
+                }
                 Err(e) => {
                     eprintln!("haptic-twin serve: accept failed: {e}");
                     std::thread::sleep(Duration::from_millis(50));
@@ -155,16 +158,25 @@ fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
     loop {
         let n = stream.peek(&mut buf)?;
         if n == 0 {
-            return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "closed before sending a request"));
+            return Err(io::Error::new(
+                io::ErrorKind::UnexpectedEof,
+                "closed before sending a request",
+            ));
         }
         if let Some(end) = buf[..n].windows(4).position(|w| w == b"\r\n\r\n") {
             return Ok(String::from_utf8_lossy(&buf[..end]).into_owned());
         }
         if n == MAX_HEAD {
-            return Err(io::Error::new(io::ErrorKind::InvalidData, "request head over 16 KiB"));
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                "request head over 16 KiB",
+            ));
         }
         if start.elapsed() > HANDSHAKE_TIMEOUT || shutdown.load(Ordering::SeqCst) {
-            return Err(io::Error::new(io::ErrorKind::TimedOut, "no complete request head in time"));
+            return Err(io::Error::new(
+                io::ErrorKind::TimedOut,
+                "no complete request head in time",
+            ));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -192,9 +204,10 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
     let first = head.lines().next().unwrap_or("");
     let mut parts = first.split_whitespace();
     let (method, path) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-    let upgrade = head
-        .lines()
-        .any(|l| l.to_ascii_lowercase().starts_with("upgrade:") && l.to_ascii_lowercase().contains("websocket"));
+    let upgrade = head.lines().any(|l| {
+        l.to_ascii_lowercase().starts_with("upgrade:")
+            && l.to_ascii_lowercase().contains("websocket")
+    });
     if method == "GET" && path.split('?').next() == Some("/healthz") && !upgrade {
         return plain_http(stream, "200 OK", "ok\n");
     }
@@ -269,7 +282,8 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
                 }
             }
             Ok(Message::Text(_)) => {
-                let text = "bad request: a text frame; requests are binary msgpack frames".to_string();
+                let text =
+                    "bad request: a text frame; requests are binary msgpack frames".to_string();
                 log(peer, &text);
                 if ws.send(Message::text(text)).is_err() {
                     break;
@@ -277,7 +291,10 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
             }
             Ok(_) => {}
             Err(tungstenite::Error::Io(e))
-                if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {}
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) => {}
             Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => break,
             Err(tungstenite::Error::Capacity(e)) => {
                 let text = format!(
@@ -313,7 +330,11 @@ fn refuse_and_drain(ws: &mut WebSocket<TcpStream>, text: String) {
         match s.read(&mut buf) {
             Ok(0) => break,
             Ok(_) => {}
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) => {}
             Err(_) => break,
         }
     }

@@ -113,7 +113,10 @@ fn good_requests_get_the_hold_chunk() {
     let mut ws = raw(s.addr);
     let a = exchange(&mut ws, good()).unwrap();
     assert_eq!(a.len(), K * 12);
-    assert_eq!(&a[12..24], &(0..12).map(|i| i as f32).collect::<Vec<_>>()[..]);
+    assert_eq!(
+        &a[12..24],
+        &(0..12).map(|i| i as f32).collect::<Vec<_>>()[..]
+    );
     // float64 state and the instruction instead of the task name are accepted
     let q: Vec<u8> = (0..12).flat_map(|i| (i as f64).to_le_bytes()).collect();
     let f64_req = request(vec![
@@ -130,7 +133,10 @@ fn refused(ws: &mut WebSocket<TcpStream>, frame: Vec<u8>, expect: &[&str]) {
     for x in expect {
         assert!(e.contains(x), "error `{e}` lacks `{x}`");
     }
-    assert!(exchange(ws, good()).is_ok(), "the connection stopped serving after `{e}`");
+    assert!(
+        exchange(ws, good()).is_ok(),
+        "the connection stopped serving after `{e}`"
+    );
 }
 
 #[test]
@@ -142,7 +148,8 @@ fn malformed_msgpack_is_an_error_frame() {
     truncated.truncate(truncated.len() - 7);
     refused(&mut ws, truncated, &["not valid msgpack", "truncated"]);
     refused(&mut ws, codec::encode(&Value::from(3)), &["expected a map"]);
-    ws.send(Message::text("{\"observation.state\": []}")).unwrap();
+    ws.send(Message::text("{\"observation.state\": []}"))
+        .unwrap();
     let Message::Text(t) = ws.read().unwrap() else {
         panic!("a text request was answered with a binary frame")
     };
@@ -218,7 +225,10 @@ fn missing_keys_and_unknown_tasks_are_named() {
     );
     refused(
         &mut ws,
-        request(vec![(STATE, state(&[0.0; 12])), (TASK, Value::from("juggle"))]),
+        request(vec![
+            (STATE, state(&[0.0; 12])),
+            (TASK, Value::from("juggle")),
+        ]),
         &["task", "juggle", "jar"],
     );
     let Value::Map(mut m) = state(&[0.0; 12]) else {
@@ -414,10 +424,17 @@ fn the_client_names_what_a_bad_server_did() {
     let e = act_against(fake(meta.clone(), None, false));
     assert_eq!(reason(&e), "timeout", "{e}");
     assert!(e.to_string().contains("300 ms"), "{e}");
-    assert!(t0.elapsed() < Duration::from_secs(3), "the timeout did not end the wait");
+    assert!(
+        t0.elapsed() < Duration::from_secs(3),
+        "the timeout did not end the wait"
+    );
     let e = act_against(fake(meta.clone(), None, true));
     assert_eq!(reason(&e), "closed", "{e}");
-    let e = act_against(fake(meta.clone(), Some(Message::binary(vec![0xc1, 1, 2])), false));
+    let e = act_against(fake(
+        meta.clone(),
+        Some(Message::binary(vec![0xc1, 1, 2])),
+        false,
+    ));
     assert_eq!(reason(&e), "bad_reply", "{e}");
     let wrong = protocol::reply_value(
         &haptic_policy::ActionChunk {
@@ -427,13 +444,25 @@ fn the_client_names_what_a_bad_server_did() {
         },
         1.0,
     );
-    let e = act_against(fake(meta.clone(), Some(Message::binary(codec::encode(&wrong))), false));
+    let e = act_against(fake(
+        meta.clone(),
+        Some(Message::binary(codec::encode(&wrong))),
+        false,
+    ));
     assert_eq!(reason(&e), "bad_actions", "{e}");
     assert!(e.to_string().contains("expected [5, 12]"), "{e}");
     let no_actions = codec::map(vec![("acts", Value::Nil)]);
-    let e = act_against(fake(meta.clone(), Some(Message::binary(codec::encode(&no_actions))), false));
+    let e = act_against(fake(
+        meta.clone(),
+        Some(Message::binary(codec::encode(&no_actions))),
+        false,
+    ));
     assert_eq!(reason(&e), "bad_actions", "{e}");
-    let e = act_against(fake(meta, Some(Message::text("Traceback: CUDA out of memory")), false));
+    let e = act_against(fake(
+        meta,
+        Some(Message::text("Traceback: CUDA out of memory")),
+        false,
+    ));
     assert_eq!(reason(&e), "server_error", "{e}");
     assert!(e.to_string().contains("CUDA out of memory"), "{e}");
     // a server whose metadata frame is garbage fails the probe, by name
