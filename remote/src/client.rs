@@ -125,6 +125,10 @@ impl Connection {
                         .unwrap_or_default();
                     remote("refused", format!("{url}: HTTP {}: {body}", r.status()))
                 }
+                tungstenite::HandshakeError::Interrupted(_) => remote(
+                    "timeout",
+                    format!("{url}: no handshake reply within {:?}", cfg.timeout),
+                ),
                 tungstenite::HandshakeError::Failure(tungstenite::Error::Io(e))
                     if is_timeout(&e) =>
                 {

@@ -156,13 +156,24 @@ fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
     let start = Instant::now();
     let mut buf = vec![0u8; MAX_HEAD];
     loop {
-        let n = stream.peek(&mut buf)?;
-        if n == 0 {
-            return Err(io::Error::new(
-                io::ErrorKind::UnexpectedEof,
-                "closed before sending a request",
-            ));
-        }
+        let n = match stream.peek(&mut buf) {
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
+            {
+                if start.elapsed() > HANDSHAKE_TIMEOUT || shutdown.load(Ordering::SeqCst) {
+                    return Err(io::Error::new(
+                        io::ErrorKind::TimedOut,
+                        "no request head in time",
+                    ));
+                }
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         if let Some(end) = buf[..n].windows(4).position(|w| w == b"\r\n\r\n") {
             return Ok(String::from_utf8_lossy(&buf[..end]).into_owned());
         }
@@ -244,7 +255,15 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
         *r.status_mut() = StatusCode::UNAUTHORIZED;
         Err(r)
     };
-    let mut ws = match tungstenite::accept_hdr_with_config(stream, check, Some(config)) {
+    let deadline = Instant::now() + HANDSHAKE_TIMEOUT;
+    let mut hs = tungstenite::accept_hdr_with_config(stream, check, Some(config));
+    while let Err(tungstenite::HandshakeError::Interrupted(mid)) = hs {
+        if Instant::now() > deadline {
+            return log(peer, "handshake timed out");
+        }
+        hs = mid.handshake();
+    }
+    let mut ws = match hs {
         Ok(ws) => ws,
         Err(tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)))
             if r.status() == StatusCode::UNAUTHORIZED =>
@@ -319,10 +338,23 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
 /// (into a fixed buffer, for at most a second) so that the error is not lost to a
 /// TCP reset.
 fn refuse_and_drain(ws: &mut WebSocket<TcpStream>, text: String) {
-    let _ = ws.send(Message::text(text));
-    let _ = ws.close(None);
-    let _ = ws.flush();
+    // written as raw frames: after a capacity error the WebSocket layer's own state
+    // is not to be relied on. A server's frames are unmasked: FIN + opcode, length.
     let s = ws.get_mut();
+    let mut frame = vec![0x81u8];
+    let t = text.as_bytes();
+    match t.len() {
+        n if n < 126 => frame.push(n as u8),
+        n => {
+            frame.push(126);
+            frame.extend_from_slice(&(n.min(65535) as u16).to_be_bytes());
+        }
+    }
+    frame.extend_from_slice(&t[..t.len().min(65535)]);
+    // close, status 1009 (message too big)
+    frame.extend_from_slice(&[0x88, 0x02, 0x03, 0xf1]);
+    let _ = s.write_all(&frame);
+    let _ = s.flush();
     let _ = s.shutdown(Shutdown::Write);
     let start = Instant::now();
     let mut buf = [0u8; 64 * 1024];
