@@ -203,3 +203,88 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// `haptic-twin policy check`.
+#[derive(Args)]
+pub struct CheckArgs {
+    /// LeRobot v3 datasets whose frames are fed to the policy.
+    #[arg(long, num_args = 1.., required = true)]
+    pub dataset: Vec<PathBuf>,
+    /// The checkpoint (NAME.safetensors or a folder).
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// Episode indices to check (default: all).
+    #[arg(long, num_args = 1..)]
+    pub episodes: Option<Vec<i64>>,
+    /// Frames between chunk starts.
+    #[arg(long, default_value_t = 25)]
+    pub every: usize,
+    /// Noise seed of the policy.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Euler steps per chunk (default: the checkpoint's).
+    #[arg(long)]
+    pub euler_steps: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_check(a: &CheckArgs) -> Result<()> {
+    use haptic_eval::open_loop::{OpenLoopOptions, open_loop_check};
+    let datasets = open_all(&a.dataset)?;
+    let mut policy = haptic_policy::FlowPolicy::from_checkpoint(&a.policy, a.seed)
+        .with_context(|| format!("loading policy {}", a.policy.display()))?;
+    let pb = ProgressBar::new(0);
+    pb.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} chunks  ETA {eta}")
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .progress_chars("=> "),
+    );
+    let opts = OpenLoopOptions {
+        episodes: a.episodes.clone(),
+        every: a.every,
+        seed: a.seed,
+        euler_steps: a.euler_steps,
+    };
+    let report = open_loop_check(&mut policy, &datasets, &opts, &mut |done, total| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    })
+    .with_context(|| format!("checking {} open loop", a.policy.display()))?;
+    pb.finish_and_clear();
+    if a.json {
+        say!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    say!(
+        "open-loop RMS error per joint over a {}-step chunk, one chunk every {} frames (degrees; grippers 0..100 units); mean and max over chunks",
+        report.chunk_len,
+        report.every
+    );
+    for t in &report.tasks {
+        let (arm, grip) = t.worst_trained();
+        say!(
+            "\n{}: {} episodes, {} chunks; worst trained joint {:.2}°, gripper {:.2}",
+            t.task,
+            t.episodes,
+            t.chunks,
+            arm,
+            grip
+        );
+        say!("  {:<20} {:>9} {:>9}", "joint", "mean", "max");
+        for j in &t.joints {
+            say!(
+                "  {:<20} {:>9.2} {:>9.2}{}",
+                j.joint,
+                j.mean_rms,
+                j.max_rms,
+                if j.held {
+                    "  (held: not trained for this task)"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+    Ok(())
+}

@@ -94,6 +94,11 @@ enum Command {
     Train(cmd_train::TrainArgs),
     /// Distil an SA-RWFM teacher into a student that needs no tactile input.
     Distill(cmd_train::DistillArgs),
+    /// Policy diagnostics.
+    Policy {
+        #[command(subcommand)]
+        action: PolicyAction,
+    },
     /// Score policies in the closed loop on the paper's tasks (tables, chart, gates).
     Eval(cmd_eval::EvalArgs),
     /// The paper's whole pipeline: dataset, rewards, baseline, teacher, student,
@@ -163,6 +168,14 @@ enum DatasetAction {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Subcommand)]
+enum PolicyAction {
+    /// Feed a dataset's frames to a policy open loop and report, per task and joint,
+    /// the RMS error of its chunks against the demonstrations' (degrees; grippers in
+    /// 0..100 units).
+    Check(cmd_train::CheckArgs),
 }
 
 #[derive(Subcommand)]
@@ -288,6 +301,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Reward(a) => cmd_dataset::run_reward(&a)?,
         Command::Train(a) => cmd_train::run_train(&a)?,
         Command::Distill(a) => cmd_train::run_distill(&a)?,
+        Command::Policy {
+            action: PolicyAction::Check(a),
+        } => cmd_train::run_check(&a)?,
         Command::Eval(a) => return cmd_eval::run(&a),
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
         Command::View(a) => cmd_rerun::view(&a)?,

@@ -5,7 +5,9 @@
 //! (20 steps at 600 Hz) while the tactile pads sample at 120 Hz and every object's
 //! damage is updated at every step. An episode ends with an [`Outcome`].
 
-use haptic_policy::observation::{BIMANUAL_DOF, CameraFrame, InputSpec, Observation, TactileMaps};
+use haptic_policy::observation::{
+    BIMANUAL_DOF, CameraFrame, ENV_STATE_DIM, InputSpec, Observation, TactileMaps,
+};
 use haptic_sim::camera::{CameraRig, Image};
 use haptic_sim::damage::{DamageTracker, Integrity};
 use haptic_sim::mujoco_rs::prelude::MjtObjBase;
@@ -57,6 +59,10 @@ pub struct FrameRecord {
     pub slip_speed: [f32; 2],
     /// Task object pose: position (m), quaternion `w, x, y, z`.
     pub object_pose: [f32; 7],
+    /// The environment state (`observation.environment_state`): object pose, the
+    /// task carton's lid hinge frame and lid angle (see
+    /// [`haptic_policy::ENV_STATE_NAMES`]).
+    pub environment_state: [f32; ENV_STATE_DIM],
     /// Task object's damage value (0..1).
     pub damage: f32,
     /// Camera frames, in [`RecordOptions::cameras`] order.
@@ -338,6 +344,29 @@ impl Episode {
         Ok([p[0], p[1], p[2], q[0], q[1], q[2], q[3]].map(|v| v as f32))
     }
 
+    /// The environment state a camera would show: the task object's pose, then the
+    /// task carton's lid hinge frame (position, quaternion) and its opening angle
+    /// (rad), zeros for a task without a lid ([`haptic_policy::ENV_STATE_NAMES`]).
+    pub fn environment_state(&self) -> Result<[f32; ENV_STATE_DIM]> {
+        let mut out = [0.0f32; ENV_STATE_DIM];
+        out[..7].copy_from_slice(&self.object_pose()?);
+        if let Some(carton) = &self.scenario.task.lid {
+            let id = self
+                .twin
+                .id(MjtObjBase::mjOBJ_BODY, &format!("{carton}_lid"))?;
+            let p = self.twin.data().xpos()[id];
+            let q = self.twin.data().xquat()[id];
+            for (o, v) in out[7..14]
+                .iter_mut()
+                .zip([p[0], p[1], p[2], q[0], q[1], q[2], q[3]])
+            {
+                *o = v as f32;
+            }
+            out[14] = self.lid_angle(carton)? as f32;
+        }
+        Ok(out)
+    }
+
     /// Latest tactile readings and raw loads (zeros before the first sample).
     pub fn tactile_maps(&self) -> (TactileMaps, TactileMaps) {
         match &self.last_frame {
@@ -380,7 +409,7 @@ impl Episode {
             joint_state: self.joint_state()?.to_vec(),
             object_pose: inputs
                 .object_pose
-                .then(|| self.object_pose().map(|p| p.to_vec()))
+                .then(|| self.environment_state().map(|p| p.to_vec()))
                 .transpose()?,
             images,
             tactile: inputs.tactile.then(|| self.tactile_maps().0),
@@ -436,6 +465,7 @@ impl Episode {
             pad_force: f.map_or([0.0; 2], |f| f.normal_force.map(|v| v as f32)),
             slip_speed: f.map_or([0.0; 2], |f| [f.max_slip(0) as f32, f.max_slip(1) as f32]),
             object_pose: self.object_pose()?,
+            environment_state: self.environment_state()?,
             damage: self.trace.last().copied().unwrap_or(0.0),
             images,
             body_poses,

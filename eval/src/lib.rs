@@ -9,6 +9,7 @@ pub mod error;
 pub mod evaluate;
 pub mod expert;
 pub mod grasp;
+pub mod open_loop;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod reward;

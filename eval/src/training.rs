@@ -3,7 +3,7 @@
 //! chunk, padded past the episode's end), and the reward tables become SA-RWFM's
 //! per-sample scores. Nothing here knows the simulator.
 
-use haptic_policy::observation::{CameraFrame, Observation, TactileMaps};
+use haptic_policy::observation::{CameraFrame, ENV_STATE_DIM, Observation, TactileMaps};
 use haptic_policy::{ModelConfig, ObsMode, RewardScores, Sample, SeededRng};
 
 use crate::dataset::encode::{ACTION, ENV_STATE, IMAGES, STATE, TACTILE, decode_png};
@@ -21,7 +21,8 @@ pub struct TrainEpisode {
     pub instruction: String,
     pub state: Vec<[f32; 12]>,
     pub action: Vec<[f32; 12]>,
-    pub object: Vec<[f32; 7]>,
+    /// `observation.environment_state` rows ([`ENV_STATE_DIM`] values).
+    pub object: Vec<[f32; ENV_STATE_DIM]>,
     pub tactile: Option<Vec<TactileMaps>>,
     /// Camera frames per frame, in the model's camera order (images mode only).
     pub images: Option<Vec<Vec<CameraFrame>>>,
@@ -105,6 +106,16 @@ pub fn read_train_set(
             let keys: Vec<&str> = image_keys.iter().map(|s| s.as_str()).collect();
             ds.require(&keys, "an images-mode policy")?;
         }
+        if ds.has(ENV_STATE) {
+            let n = ds.info().features[ENV_STATE].numel();
+            if n != ENV_STATE_DIM || cfg.object_dim != ENV_STATE_DIM {
+                return Err(DatasetError::Invalid(format!(
+                    "{}: `{ENV_STATE}` has {n} values, the model reads {} ({ENV_STATE_DIM}: object pose, carton lid pose and angle); regenerate the dataset with this build's `haptic-twin generate`",
+                    ds.root().display(),
+                    cfg.object_dim
+                )));
+            }
+        }
         for (k, f) in [(STATE, 12), (ACTION, 12)] {
             let n = ds.info().features[k].numel();
             if n != f {
@@ -134,9 +145,9 @@ pub fn read_train_set(
             let n = ep.len();
             let task = task_of(cfg, ds, i)?;
             let object = if ds.has(ENV_STATE) {
-                rows::<7>(ep.numbers(ENV_STATE)?)
+                rows::<ENV_STATE_DIM>(ep.numbers(ENV_STATE)?)
             } else {
-                vec![[0.0; 7]; n]
+                vec![[0.0; ENV_STATE_DIM]; n]
             };
             let tactile = if opts.tactile {
                 let t = ep.numbers(TACTILE)?;
@@ -278,8 +289,8 @@ impl TrainSet {
             .partition(|(e, _)| e % every != every - 1)
     }
 
-    /// Mean and std of state, action and object rows over all frames (for the model's
-    /// normalisation).
+    /// Mean and std of state and object rows, and min and max of action rows, over all
+    /// frames (for the model's normalisation).
     pub fn fit_normalization(&self, cfg: &mut ModelConfig) -> Result<(), DatasetError> {
         let err = |e: haptic_policy::PolicyError| DatasetError::Invalid(e.to_string());
         let st: Vec<&[f32]> = self
@@ -300,10 +311,12 @@ impl TrainSet {
         let (m, s) = haptic_policy::config::fit_mean_std(&st, 12, 1.0).map_err(err)?;
         cfg.norm.state_mean = m;
         cfg.norm.state_std = s;
-        let (m, s) = haptic_policy::config::fit_mean_std(&ac, 12, 1.0).map_err(err)?;
-        cfg.norm.action_mean = m;
-        cfg.norm.action_std = s;
-        let (m, s) = haptic_policy::config::fit_mean_std(&ob, 7, 0.01).map_err(err)?;
+        // a joint the demonstrations never move (span < 2°, or 2 gripper units)
+        // still gets a range the sampler can express around it
+        let (lo, hi) = haptic_policy::config::fit_min_max(&ac, 12, 2.0).map_err(err)?;
+        cfg.norm.action_min = lo;
+        cfg.norm.action_max = hi;
+        let (m, s) = haptic_policy::config::fit_mean_std(&ob, ENV_STATE_DIM, 0.01).map_err(err)?;
         cfg.norm.object_mean = m;
         cfg.norm.object_std = s;
         Ok(())
@@ -522,12 +535,18 @@ fn log_step(
     Ok(())
 }
 
+/// Linear warm-up over the first 5% of the steps (at most 200), then cosine decay
+/// to a tenth of the learning rate at the last step (SmolVLA's schedule shape).
 fn train_config(opts: &TrainOptions) -> TrainConfig {
     let mut c = TrainConfig {
         seed: opts.seed,
         ..TrainConfig::default()
     };
+    let warmup = (opts.steps / 20).min(200);
     c.optimizer.lr = opts.lr;
+    c.optimizer.lr_warmup_steps = warmup;
+    c.optimizer.decay_steps = opts.steps.saturating_sub(warmup);
+    c.optimizer.min_lr = opts.lr / 10.0;
     c
 }
 

@@ -6,8 +6,9 @@ one-chunk inference side by side with the candle version
 What one timed "chunk" is, as in `policy/src/bench.rs::time_policy` and
 `FlowPolicy::act`: build the batch-1 observation tensors from plain values, draw the
 noise (600 standard normals), encode the observation once (context + the velocity net's
-context terms), 10 Euler steps of the velocity net over the K=50 x 12 chunk, denormalise,
-hold the DoF-masked values at the joint state and hand the actions back as plain floats.
+context terms), 10 Euler steps of the velocity net (a transformer over the K=50 per-step
+action tokens), clamp to [-1, 1] and denormalise (min-max), hold the DoF-masked values at
+the joint state and hand the actions back as plain floats.
 Warm-up: `clamp(iters, 3, 20)` calls, then `iters` timed calls; median / min / mean.
 
 The architecture (layers, sizes, activations, zero-initialised adaLN-Zero layers, the
@@ -23,19 +24,21 @@ script refuses to run when `sum(p.numel())` differs. For the defaults that gives
 element counts of every variable the constructors create, norm statistics are plain
 tensors and not counted):
 
-    obs_encoder (state)  19*128+128 + 128*128+128                       =    19,072
+    obs_encoder (state)  27*128+128 + 128*128+128                       =    20,096
     obs_encoder (images) 3*16*25+16 + 16*32*9+32 + 32*32*9+32 + 96*128+128 = 27,520
     task_embedding       3*32                                           =        96
     state_proj           6*32+32 (teacher: 134*32+32)                   =  224 (4,320)
     context              224*256+256 + 256*256+256                      =   123,392
-    velocity             input 600*256+256, ctx_in 256*256+256, time_in 64*256+256,
-                         3 x (film_ctx 256*512+512, film_time 64*512+512,
-                              fc1 256*512+512, fc2 512*256+256), output 256*600+600
-                                                                        = 1,673,816
+    velocity             input 12*64+64, pos 50*64, ctx_in 256*64+64, time_in 64*64+64,
+                         3 x (film_ctx 256*384+384, film_time 64*384+384,
+                              qkv 64*192+192, proj 64*64+64,
+                              fc1 64*128+128, fc2 128*64+64),
+                         final_ctx 256*128+128, final_time 64*128+128, output 64*12+12
+                                                                        =   537,228
     tactile_encoder      2 x (8*9+8 + 16*8*9+16 + 400*64+64) + 128*128+128 = 70,336
 
-    Baseline/State = Student/State = 1,816,600    Teacher/State  = 1,891,032
-    Baseline/Images = Student/Images = 1,825,048  Teacher/Images = 1,899,480
+    Baseline/State = Student/State = 681,036      Teacher/State  = 755,468
+    Baseline/Images = Student/Images = 688,460    Teacher/Images = 762,892
 
 Usage: torch_flow_expert.py [--threads 1] [--iters 100] [--modes state,images]
 """
@@ -128,7 +131,7 @@ class ModelConfig:
     tactile_arm: int = TACTILE_ARM
     action_dim: int = ARMS * ARM_DOF
     chunk_len: int = CHUNK_LEN
-    object_dim: int = 7
+    object_dim: int = 15
     cameras: list[str] = field(default_factory=lambda: ["top", "wrist_left", "wrist_right"])
     image_height: int = 48
     image_width: int = 64
@@ -144,8 +147,9 @@ class ModelConfig:
     proj_dim: int = 32
     tactile_dim: int = 128
     ctx_dim: int = 256
-    hidden_dim: int = 256
+    hidden_dim: int = 64
     blocks: int = 3
+    heads: int = 4
     mlp_ratio: int = 2
     time_dim: int = 64
     euler_steps: int = 10
@@ -187,8 +191,12 @@ def expected_params(cfg: ModelConfig) -> int:
     ctx_in = cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim
     context = lin(ctx_in, cfg.ctx_dim) + lin(cfg.ctx_dim, cfg.ctx_dim)
     h, n, c, td, rh = cfg.hidden_dim, cfg.chunk_values, cfg.ctx_dim, cfg.time_dim, cfg.mlp_ratio * cfg.hidden_dim
-    block = lin(c, 2 * h) + lin(td, 2 * h) + lin(h, rh) + lin(rh, h)
-    velocity = lin(n, h) + lin(c, h) + lin(td, h) + cfg.blocks * block + lin(h, n)
+    k, a = cfg.chunk_len, cfg.action_dim
+    block = lin(c, 6 * h) + lin(td, 6 * h) + lin(h, 3 * h) + lin(h, h) + lin(h, rh) + lin(rh, h)
+    velocity = (
+        lin(a, h) + k * h + lin(c, h) + lin(td, h) + cfg.blocks * block
+        + lin(c, 2 * h) + lin(td, 2 * h) + lin(h, a)
+    )
     tactile = 0
     if cfg.uses_tactile:
         half = cfg.tactile_dim // 2
@@ -349,43 +357,66 @@ class Block(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         h, rh = cfg.hidden_dim, cfg.mlp_ratio * cfg.hidden_dim
-        self.film_ctx = zero_linear(cfg.ctx_dim, 2 * h)
-        self.film_time = zero_linear(cfg.time_dim, 2 * h)
+        self.film_ctx = zero_linear(cfg.ctx_dim, 6 * h)
+        self.film_time = zero_linear(cfg.time_dim, 6 * h)
+        self.qkv = nn.Linear(h, 3 * h)
+        self.proj = nn.Linear(h, h)
         self.fc1 = nn.Linear(h, rh)
-        self.fc2 = zero_linear(rh, h)
+        self.fc2 = nn.Linear(rh, h)
+
+
+def modulate(x, shift, scale):
+    return x * (1.0 + scale) + shift
 
 
 class VelocityNet(nn.Module):
-    """`h = input(x_t) + ctx_in(c) + time_in(phi(t))`; per block
-    `h += fc2(SiLU(fc1(LN(h) * (1 + scale) + shift)))` with
-    `[scale; shift] = film_ctx(c) + film_time(phi(t))`; then `output(LN(h))`."""
+    """Transformer over the K action tokens: `h_k = input(x_k) + pos_k + ctx_in(c) +
+    time_in(phi(t))`; per block (adaLN-Zero) `h += g1 * attn(mod(LN(h), s1, c1))`,
+    `h += g2 * fc2(SiLU(fc1(mod(LN(h), s2, c2))))` with the six vectors from
+    `film_ctx(c) + film_time(phi(t))`; then `output(mod(LN(h), s, c))`."""
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
-        h, n, c, td = cfg.hidden_dim, cfg.chunk_values, cfg.ctx_dim, cfg.time_dim
-        self.input = nn.Linear(n, h)
+        h, c, td = cfg.hidden_dim, cfg.ctx_dim, cfg.time_dim
+        self.input = nn.Linear(cfg.action_dim, h)
+        self.pos = nn.Parameter(torch.randn(cfg.chunk_len, h) * 0.02)
         self.ctx_in = nn.Linear(c, h)
         self.time_in = nn.Linear(td, h)
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.blocks))
-        self.output = zero_linear(h, n)
-        self.hidden = h
+        self.final_ctx = zero_linear(c, 2 * h)
+        self.final_time = zero_linear(td, 2 * h)
+        self.output = zero_linear(h, cfg.action_dim)
+        self.hidden, self.heads = h, cfg.heads
+        self.k, self.a = cfg.chunk_len, cfg.action_dim
 
     def prepare(self, c):
-        """`PreparedContext`: `ctx_in(c)` and each block's `film_ctx(c)`, once per chunk."""
-        return self.ctx_in(c), [blk.film_ctx(c) for blk in self.blocks]
+        """`PreparedContext`: `ctx_in(c)`, each block's `film_ctx(c)` and `final_ctx(c)`."""
+        return (
+            self.ctx_in(c)[:, None],
+            [blk.film_ctx(c)[:, None] for blk in self.blocks],
+            self.final_ctx(c)[:, None],
+        )
+
+    def attention(self, blk, y):
+        b, k, h = y.shape
+        nh, dh = self.heads, h // self.heads
+        q, kk, v = (
+            t.reshape(b, k, nh, dh).transpose(1, 2) for t in blk.qkv(y).split(h, dim=2)
+        )
+        att = torch.softmax(q @ kk.transpose(-1, -2) / math.sqrt(dh), dim=-1)
+        return blk.proj((att @ v).transpose(1, 2).reshape(b, k, h))
 
     def forward(self, prepared, x_t, temb):
-        h_ctx, films = prepared
-        hd = self.hidden
-        h = self.input(x_t) + h_ctx + self.time_in(temb)
+        h_ctx, films, final = prepared
+        b, hd = x_t.shape[0], self.hidden
+        h = self.input(x_t.reshape(b, self.k, self.a)) + self.pos + h_ctx + self.time_in(temb)[:, None]
         for blk, film_c in zip(self.blocks, films):
-            film = film_c + blk.film_time(temb)
-            scale = film.narrow(1, 0, hd) + 1.0
-            shift = film.narrow(1, hd, hd)
-            y = layer_norm(h) * scale + shift
-            y = blk.fc2(F.silu(blk.fc1(y)))
-            h = h + y
-        return self.output(layer_norm(h))
+            m = (film_c + blk.film_time(temb)[:, None]).split(hd, dim=2)
+            h = h + m[2] * self.attention(blk, modulate(layer_norm(h), m[0], m[1]))
+            y = blk.fc2(F.silu(blk.fc1(modulate(layer_norm(h), m[3], m[4]))))
+            h = h + m[5] * y
+        f = (final + self.final_time(temb)[:, None]).split(hd, dim=2)
+        return self.output(modulate(layer_norm(h), f[0], f[1])).reshape(b, -1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -454,7 +485,7 @@ class FlowModel(nn.Module):
             t = torch.full((b,), float(i * dt), dtype=torch.float32)
             v = self.velocity(prepared, x, self.time_embedding(t))
             x = x + v * dt
-        return x.reshape(b, k, a) * self.action_std + self.action_mean
+        return x.clamp(-1.0, 1.0).reshape(b, k, a) * self.action_std + self.action_mean
 
 
 def frame_chw(rgb: bytes, width: int, height: int, h: int, w: int) -> torch.Tensor:

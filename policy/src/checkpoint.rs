@@ -23,8 +23,10 @@ pub const CONFIG_FILE: &str = "model.json";
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 /// Anchor reference θ0 (SA-RWFM trainer checkpoints only).
 pub const ANCHOR_FILE: &str = "anchor.safetensors";
-/// The `format` value this crate writes and reads.
-pub const FORMAT: &str = "haptic-policy/1";
+/// The `format` value this crate writes and reads. Version 2: the velocity network
+/// is a transformer over per-step action tokens and actions are min-max normalised
+/// (`haptic-policy/1` checkpoints, the flattened-chunk MLP, cannot be loaded).
+pub const FORMAT: &str = "haptic-policy/2";
 
 /// Where a trainer stood when it saved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -170,16 +172,32 @@ pub fn save_model(
 pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
     let path = CheckpointPaths::of(dir).config;
     let text = std::fs::read_to_string(&path).map_err(|e| PolicyError::io(&path, e))?;
+    // the format first: an older checkpoint's keys would otherwise fail as "unknown
+    // field" without saying why
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|source| PolicyError::Json {
+            path: path.clone(),
+            source,
+        })?;
+    let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+    if format != FORMAT {
+        return Err(PolicyError::bad_config(
+            format!("{}: format", path.display()),
+            format!(
+                "`{format}`, this build reads `{FORMAT}`{}",
+                if format == "haptic-policy/1" {
+                    " (version 1 is the flattened-chunk MLP, replaced by the per-step \
+                     transformer; retrain the checkpoint with `haptic-twin train`)"
+                } else {
+                    ""
+                }
+            ),
+        ));
+    }
     let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|source| PolicyError::Json {
         path: path.clone(),
         source,
     })?;
-    if meta.format != FORMAT {
-        return Err(PolicyError::bad_config(
-            format!("{}: format", path.display()),
-            format!("`{}`, this build reads `{FORMAT}`", meta.format),
-        ));
-    }
     Ok(meta)
 }
 

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PolicyError, Result};
-use crate::observation::{ARM_DOF, ARMS, CHUNK_LEN, TACTILE_ARM, arm_dof_mask};
+use crate::observation::{ARM_DOF, ARMS, CHUNK_LEN, ENV_STATE_DIM, TACTILE_ARM, arm_dof_mask};
 
 /// Which of the paper's three models a network is. Baseline and student share one
 /// architecture (no tactile input); the teacher adds the dual tactile encoder and
@@ -48,8 +48,12 @@ pub struct TaskConfig {
     pub dof_mask: Vec<f32>,
 }
 
-/// Mean/std normalisation of the model's inputs and outputs. The network works on
-/// `(x - mean) / std`; actions come back in the original units.
+/// Normalisation of the model's inputs and outputs. State and object pose are
+/// standardised, `(x - mean) / std`; actions are mapped per dimension from
+/// `[action_min, action_max]` onto `[-1, 1]` (LeRobot's min-max mode), and sampled
+/// chunks are clamped to `[-1, 1]` there, so a policy can never command a value
+/// outside the range its demonstrations covered. Actions come back in the original
+/// units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Normalization {
@@ -57,10 +61,10 @@ pub struct Normalization {
     pub state_mean: Vec<f32>,
     /// Joint state standard deviation, `state_dim` values (> 0).
     pub state_std: Vec<f32>,
-    /// Action mean, `action_dim` values.
-    pub action_mean: Vec<f32>,
-    /// Action standard deviation, `action_dim` values (> 0).
-    pub action_std: Vec<f32>,
+    /// Smallest action value per dimension (the demonstrations' minimum).
+    pub action_min: Vec<f32>,
+    /// Largest action value per dimension (> `action_min`).
+    pub action_max: Vec<f32>,
     /// Object pose mean, `object_dim` values.
     pub object_mean: Vec<f32>,
     /// Object pose standard deviation, `object_dim` values (> 0).
@@ -71,8 +75,8 @@ pub struct Normalization {
 }
 
 impl Normalization {
-    /// Defaults for SO-101 joint values: angles mean 0°, std 90°; grippers mean 50,
-    /// std 50 (so 0..100 maps to −1..1); objects mean 0, std 1.
+    /// Defaults for SO-101 joint values: angles mean 0°, std 90°, actions −90..90°;
+    /// grippers mean 50, std 50, actions 0..100; objects mean 0, std 1.
     pub fn so101(state_dim: usize, action_dim: usize, object_dim: usize) -> Self {
         let joint = |n: usize| -> (Vec<f32>, Vec<f32>) {
             (0..n)
@@ -86,25 +90,25 @@ impl Normalization {
                 .unzip()
         };
         let (state_mean, state_std) = joint(state_dim);
-        let (action_mean, action_std) = joint(action_dim);
+        let (mid, half): (Vec<f32>, Vec<f32>) = joint(action_dim);
         Self {
             state_mean,
             state_std,
-            action_mean,
-            action_std,
+            action_min: mid.iter().zip(&half).map(|(m, h)| m - h).collect(),
+            action_max: mid.iter().zip(&half).map(|(m, h)| m + h).collect(),
             object_mean: vec![0.0; object_dim],
             object_std: vec![1.0; object_dim],
             tactile_scale_n: 9.0,
         }
     }
 
-    /// Identity normalisation (mean 0, std 1), for synthetic tests.
+    /// Identity normalisation (mean 0, std 1, actions −1..1), for synthetic tests.
     pub fn identity(state_dim: usize, action_dim: usize, object_dim: usize) -> Self {
         Self {
             state_mean: vec![0.0; state_dim],
             state_std: vec![1.0; state_dim],
-            action_mean: vec![0.0; action_dim],
-            action_std: vec![1.0; action_dim],
+            action_min: vec![-1.0; action_dim],
+            action_max: vec![1.0; action_dim],
             object_mean: vec![0.0; object_dim],
             object_std: vec![1.0; object_dim],
             tactile_scale_n: 1.0,
@@ -145,12 +149,41 @@ pub fn fit_mean_std(rows: &[&[f32]], dim: usize, min_std: f32) -> Result<(Vec<f3
     Ok((mean.iter().map(|&m| m as f32).collect(), std))
 }
 
+/// Per-dimension minimum and maximum of `rows` (each of length `dim`), with the
+/// range widened symmetrically to at least `min_span`: for the actions' min-max
+/// normalisation (a dimension the data never moves still maps onto `[-1, 1]`).
+pub fn fit_min_max(rows: &[&[f32]], dim: usize, min_span: f32) -> Result<(Vec<f32>, Vec<f32>)> {
+    if rows.is_empty() {
+        return Err(PolicyError::bad_input("rows", "no rows to fit"));
+    }
+    let mut lo = vec![f32::INFINITY; dim];
+    let mut hi = vec![f32::NEG_INFINITY; dim];
+    for (i, r) in rows.iter().enumerate() {
+        if r.len() != dim {
+            return Err(PolicyError::bad_input(
+                format!("rows[{i}]"),
+                format!("{} values, expected {dim}", r.len()),
+            ));
+        }
+        for ((l, h), &x) in lo.iter_mut().zip(hi.iter_mut()).zip(r.iter()) {
+            *l = l.min(x);
+            *h = h.max(x);
+        }
+    }
+    for (l, h) in lo.iter_mut().zip(hi.iter_mut()) {
+        let pad = (min_span - (*h - *l)).max(0.0) / 2.0;
+        *l -= pad;
+        *h += pad;
+    }
+    Ok((lo, hi))
+}
+
 /// The flow-matching policy's architecture and input conventions.
 ///
 /// Sizes: the state projection is `W ∈ R^{proj_dim × (arm_dof [+ tactile_dim])}`
 /// (32 × 134 for the teacher, 32 × 6 for baseline and student, as in the paper),
-/// applied per arm; the velocity network is a FiLM-conditioned residual MLP over the
-/// flattened chunk (`chunk_len · action_dim` = 600 values).
+/// applied per arm; the velocity network is a transformer over the chunk's
+/// `chunk_len` per-step action tokens, conditioned on the context by adaLN-Zero.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
@@ -169,7 +202,8 @@ pub struct ModelConfig {
     pub action_dim: usize,
     /// Steps per chunk, the paper's `K` (50).
     pub chunk_len: usize,
-    /// Object pose values in `state` mode (7: position m, quaternion wxyz).
+    /// Environment-state values in `state` mode (15: object pose, carton lid pose and
+    /// angle; see [`crate::observation::ENV_STATE_NAMES`]).
     pub object_dim: usize,
     /// Camera names in `images` mode, in input order.
     pub cameras: Vec<String>,
@@ -189,10 +223,12 @@ pub struct ModelConfig {
     pub tactile_dim: usize,
     /// Context width (the conditioning vector of the velocity network).
     pub ctx_dim: usize,
-    /// Velocity network width.
+    /// Width of each action token in the velocity network.
     pub hidden_dim: usize,
-    /// Residual blocks in the velocity network.
+    /// Transformer blocks in the velocity network.
     pub blocks: usize,
+    /// Attention heads per block (`hidden_dim` must be a multiple).
+    pub heads: usize,
     /// Hidden-layer expansion of each block's MLP.
     pub mlp_ratio: usize,
     /// Sinusoidal flow-time embedding width (even).
@@ -214,7 +250,7 @@ impl ModelConfig {
             name: name.to_string(),
             dof_mask: m.clone(),
         };
-        let object_dim = 7;
+        let object_dim = ENV_STATE_DIM;
         Self {
             kind,
             obs_mode,
@@ -237,8 +273,9 @@ impl ModelConfig {
             proj_dim: 32,
             tactile_dim: 128,
             ctx_dim: 256,
-            hidden_dim: 256,
+            hidden_dim: 64,
             blocks: 3,
+            heads: 4,
             mlp_ratio: 2,
             time_dim: 64,
             euler_steps: 10,
@@ -285,6 +322,7 @@ impl ModelConfig {
             ("model.tactile_dim", self.tactile_dim),
             ("model.ctx_dim", self.ctx_dim),
             ("model.hidden_dim", self.hidden_dim),
+            ("model.heads", self.heads),
             ("model.mlp_ratio", self.mlp_ratio),
             ("model.time_dim", self.time_dim),
             ("model.euler_steps", self.euler_steps),
@@ -296,6 +334,15 @@ impl ModelConfig {
         }
         if !self.time_dim.is_multiple_of(2) {
             return Err(PolicyError::bad_config("model.time_dim", "must be even"));
+        }
+        if !self.hidden_dim.is_multiple_of(self.heads) {
+            return Err(PolicyError::bad_config(
+                "model.hidden_dim",
+                format!(
+                    "{} is not a multiple of model.heads = {}",
+                    self.hidden_dim, self.heads
+                ),
+            ));
         }
         if self.tactile_arm >= self.arms {
             return Err(PolicyError::bad_config(
@@ -358,12 +405,8 @@ impl ModelConfig {
                 self.state_dim(),
             ),
             ("model.norm.state_std", n.state_std.len(), self.state_dim()),
-            (
-                "model.norm.action_mean",
-                n.action_mean.len(),
-                self.action_dim,
-            ),
-            ("model.norm.action_std", n.action_std.len(), self.action_dim),
+            ("model.norm.action_min", n.action_min.len(), self.action_dim),
+            ("model.norm.action_max", n.action_max.len(), self.action_dim),
             (
                 "model.norm.object_mean",
                 n.object_mean.len(),
@@ -381,7 +424,6 @@ impl ModelConfig {
         }
         for (key, v) in [
             ("model.norm.state_std", &n.state_std),
-            ("model.norm.action_std", &n.action_std),
             ("model.norm.object_std", &n.object_std),
         ] {
             if v.iter().any(|&s| !(s > 0.0) || !s.is_finite()) {
@@ -390,6 +432,16 @@ impl ModelConfig {
                     "standard deviations must be finite and > 0",
                 ));
             }
+        }
+        if n.action_min
+            .iter()
+            .zip(&n.action_max)
+            .any(|(lo, hi)| !lo.is_finite() || !hi.is_finite() || !(hi > lo))
+        {
+            return Err(PolicyError::bad_config(
+                "model.norm.action_max",
+                "every action_max must be finite and above its action_min",
+            ));
         }
         if !(n.tactile_scale_n > 0.0) || !n.tactile_scale_n.is_finite() {
             return Err(PolicyError::bad_config(

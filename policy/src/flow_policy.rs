@@ -15,9 +15,11 @@ use crate::rng::SeededRng;
 
 /// Samples one chunk per call: noise from a seeded generator, `euler_steps` Euler
 /// steps, actions in raw units. Action values the task's DoF mask leaves out (the
-/// idle left arm of a single-arm task) are held at the current joint state.
-/// [`Policy::reset`] rewinds the generator, so every episode with the same
-/// observations gives the same actions.
+/// idle left arm of a single-arm task) are held at the joint state of the episode's
+/// first observation: commanding the current state instead would let the idle arm
+/// sag chunk by chunk, as a servo under gravity settles below its command.
+/// [`Policy::reset`] rewinds the generator and forgets the held values, so every
+/// episode with the same observations gives the same actions.
 #[derive(Debug)]
 pub struct FlowPolicy {
     model: FlowModel,
@@ -25,6 +27,8 @@ pub struct FlowPolicy {
     seed: u64,
     rng: SeededRng,
     euler_steps: usize,
+    /// Joint state at the episode's first `act`, for the held (masked) values.
+    held: Option<Vec<f32>>,
 }
 
 impl FlowPolicy {
@@ -37,6 +41,7 @@ impl FlowPolicy {
             seed,
             rng: SeededRng::new(seed),
             euler_steps,
+            held: None,
         }
     }
 
@@ -83,8 +88,9 @@ impl Policy for FlowPolicy {
         let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
         let mask = &cfg.tasks[obs.task_index].dof_mask;
         if obs.joint_state.len() == cfg.action_dim {
+            let held = self.held.get_or_insert_with(|| obs.joint_state.clone());
             for step in actions.chunks_mut(cfg.action_dim) {
-                for ((a, &m), &q) in step.iter_mut().zip(mask).zip(&obs.joint_state) {
+                for ((a, &m), &q) in step.iter_mut().zip(mask).zip(held.iter()) {
                     if m == 0.0 {
                         *a = q;
                     }
@@ -100,5 +106,6 @@ impl Policy for FlowPolicy {
 
     fn reset(&mut self) {
         self.rng = SeededRng::new(self.seed);
+        self.held = None;
     }
 }

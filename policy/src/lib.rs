@@ -48,8 +48,9 @@ pub use flow_policy::FlowPolicy;
 pub use loss_log::LossCsv;
 pub use model::FlowModel;
 pub use observation::{
-    ARM_DOF, ARMS, ActionChunk, BIMANUAL_DOF, CHUNK_LEN, CameraFrame, InputSpec, JOINT_NAMES,
-    Observation, TACTILE_ARM, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS, TactileMaps, arm_dof_mask,
+    ARM_DOF, ARMS, ActionChunk, BIMANUAL_DOF, CHUNK_LEN, CameraFrame, ENV_STATE_DIM,
+    ENV_STATE_NAMES, InputSpec, JOINT_NAMES, Observation, TACTILE_ARM, TACTILE_PADS, TAXEL_COLS,
+    TAXEL_ROWS, TactileMaps, arm_dof_mask,
 };
 pub use optim::{AdamW, AdamWConfig};
 pub use params::ParamStore;

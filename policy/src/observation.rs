@@ -21,6 +21,29 @@ pub const TACTILE_PADS: usize = 2;
 pub const TAXEL_ROWS: usize = 10;
 /// Taxel columns per pad.
 pub const TAXEL_COLS: usize = 10;
+/// Values of the environment state (LeRobot's `observation.environment_state`), what
+/// a camera would show of the task: the task object's pose (position m, quaternion
+/// `w, x, y, z`: 7), the lid hinge frame of the task's carton (7, zeros when the task
+/// has no lid) and the lid's opening angle (rad, 0 closed).
+pub const ENV_STATE_DIM: usize = 15;
+/// Names of the [`ENV_STATE_DIM`] values, in order (info.json's `names`).
+pub const ENV_STATE_NAMES: [&str; ENV_STATE_DIM] = [
+    "object.x",
+    "object.y",
+    "object.z",
+    "object.qw",
+    "object.qx",
+    "object.qy",
+    "object.qz",
+    "lid.x",
+    "lid.y",
+    "lid.z",
+    "lid.qw",
+    "lid.qx",
+    "lid.qy",
+    "lid.qz",
+    "lid.angle_rad",
+];
 /// The arm that carries the tactile pads: 1 = right.
 pub const TACTILE_ARM: usize = 1;
 
@@ -68,9 +91,9 @@ pub struct Observation {
     /// Joint state, `state_dim` values (12 for the bimanual SO-101: left 6 then right
     /// 6; degrees, gripper 0..100).
     pub joint_state: Vec<f32>,
-    /// Object pose(s), the `state` observation mode's stand-in for vision: the
-    /// model's `object_dim` values (by default the task object's position in metres,
-    /// world frame, then its orientation quaternion `w, x, y, z`).
+    /// The environment state, the `state` observation mode's stand-in for vision:
+    /// the model's `object_dim` values (by default the [`ENV_STATE_DIM`] values of
+    /// [`ENV_STATE_NAMES`], world frame).
     pub object_pose: Option<Vec<f32>>,
     /// Camera frames, for the `images` observation mode (matched by camera name).
     pub images: Option<Vec<CameraFrame>>,

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use arrow::array::ArrayRef;
-use haptic_policy::observation::JOINT_NAMES;
+use haptic_policy::observation::{ENV_STATE_DIM, ENV_STATE_NAMES, JOINT_NAMES};
 use serde_json::json;
 
 use super::DatasetError;
@@ -41,7 +41,7 @@ pub fn features(cameras: &[String], width: u32, height: u32) -> BTreeMap<String,
     f.insert(STATE.into(), Feature::f32(&[12], json!(joints)));
     f.insert(
         ENV_STATE.into(),
-        Feature::f32(&[7], json!(["x", "y", "z", "qw", "qx", "qy", "qz"])),
+        Feature::f32(&[ENV_STATE_DIM], json!(ENV_STATE_NAMES)),
     );
     f.insert(TACTILE.into(), Feature::f32(&[2, 10, 10], taxels.clone()));
     f.insert(TACTILE_LOAD.into(), Feature::f32(&[2, 10, 10], taxels));
@@ -130,8 +130,8 @@ pub fn encode_episode(
     add(ACTION, &[12], fr.iter().flat_map(|f| f.action).collect())?;
     add(
         ENV_STATE,
-        &[7],
-        fr.iter().flat_map(|f| f.object_pose).collect(),
+        &[ENV_STATE_DIM],
+        fr.iter().flat_map(|f| f.environment_state).collect(),
     )?;
     let flat = |m: &[[[f32; 10]; 10]; 2]| m.iter().flatten().flatten().copied().collect::<Vec<_>>();
     add(

@@ -14,8 +14,8 @@
 //! ```
 //!
 //! Per frame (30 Hz): `observation.state` and `action` (12 values, LeRobot's bimanual
-//! SO-101 names, degrees, gripper 0..100), `observation.environment_state` (task
-//! object pose), `observation.tactile` ([2, 10, 10] float32, N: the pads' readings),
+//! SO-101 names, degrees, gripper 0..100), `observation.environment_state` (15
+//! values: task object pose, the task carton's lid hinge frame and lid angle), `observation.tactile` ([2, 10, 10] float32, N: the pads' readings),
 //! `observation.tactile_load` (the same taxels' raw loads, N), `observation.tactile_force`
 //! ([2], N per pad), `observation.tactile_120hz` ([4, 2, 10, 10]: the full 120 Hz stream,
 //! the four readings sampled during the preceding control tick, oldest first), camera

@@ -71,7 +71,10 @@ pub fn replay_episode(ds: &Dataset, index: usize) -> Result<ReplayedEpisode> {
     let force = opt_rows(TACTILE_FORCE, 2);
     let state = opt_rows(STATE, BIMANUAL_DOF);
     let action = opt_rows(ACTION, BIMANUAL_DOF);
-    let env = opt_rows(ENV_STATE, 7);
+    // the object pose leads the environment state (7 values in older datasets, 15
+    // with the carton's lid now)
+    let env_w = width(ENV_STATE).filter(|w| *w >= 7);
+    let env = env_w.and_then(|w| ep.rows_f32(ENV_STATE, w).ok());
     let stamps: Vec<f64> = match ep.numbers("timestamp") {
         Ok(v) if v.len() == n => v.to_vec(),
         _ => (0..n).map(|k| k as f64 / fps).collect(),
@@ -197,6 +200,10 @@ pub fn replay_episode(ds: &Dataset, index: usize) -> Result<ReplayedEpisode> {
             object_pose: env
                 .as_ref()
                 .map(|e| std::array::from_fn(|j| e[k][j]))
+                .unwrap_or_default(),
+            environment_state: env
+                .as_ref()
+                .map(|e| std::array::from_fn(|j| e[k].get(j).copied().unwrap_or(0.0)))
                 .unwrap_or_default(),
             damage: 0.0,
             images: std::mem::take(&mut images[k]),

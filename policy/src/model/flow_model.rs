@@ -107,7 +107,15 @@ impl FlowModel {
             context: Mlp2::new(ctx_in, cfg.ctx_dim, cfg.ctx_dim, vb.pp("context"))?,
             velocity: VelocityNet::new(cfg, vb.pp("velocity"))?,
             state_norm: Affine::new(&n.state_mean, &n.state_std, &device)?,
-            action_norm: Affine::new(&n.action_mean, &n.action_std, &device)?,
+            action_norm: {
+                let (mid, half): (Vec<f32>, Vec<f32>) = n
+                    .action_min
+                    .iter()
+                    .zip(&n.action_max)
+                    .map(|(lo, hi)| ((lo + hi) / 2.0, (hi - lo) / 2.0))
+                    .unzip();
+                Affine::new(&mid, &half, &device)?
+            },
             object_norm: Affine::new(&n.object_mean, &n.object_std, &device)?,
             cfg: cfg.clone(),
             device,
@@ -140,7 +148,8 @@ impl FlowModel {
         }
     }
 
-    /// Actions `[…, action_dim]` in raw units → normalised.
+    /// Actions `[…, action_dim]` in raw units → normalised (`[action_min,
+    /// action_max]` → `[-1, 1]`).
     pub fn normalize_actions(&self, a: &Tensor) -> Result<Tensor> {
         Ok(self.action_norm.normalize(a)?)
     }
@@ -199,7 +208,7 @@ impl FlowModel {
         Ok(self.velocity.prepare(ctx)?)
     }
 
-    /// Velocity `[B, K·A]` at `x_t` `[B, K·A]` (normalised) and flow times `t`
+    /// Velocity `[B, K·A]` at `x_t` `[B, K·A]` (normalised, step-major) and flow times `t`
     /// (`B` values in `[0, 1]`).
     pub fn velocity(&self, ctx: &PreparedContext, x_t: &Tensor, t: &[f32]) -> Result<Tensor> {
         let temb = time_embedding(t, self.velocity.time_dim(), &self.device)?;
@@ -235,7 +244,9 @@ impl FlowModel {
     }
 
     /// Samples chunks `[B, K, A]` in raw units from noise `x_0` `[B, K·A]` with
-    /// `steps` Euler steps of `dt = 1/steps` (`t = 0, dt, …, 1 − dt`).
+    /// `steps` Euler steps of `dt = 1/steps` (`t = 0, dt, …, 1 − dt`). The result is
+    /// clamped to `[-1, 1]` in normalised space, i.e. to the demonstrations'
+    /// `[action_min, action_max]`, so no out-of-range command can come out.
     pub fn sample(&self, obs: &ObsTensors, noise: &Tensor, steps: usize) -> Result<Tensor> {
         if steps == 0 {
             return Err(PolicyError::bad_input("steps", "at least one Euler step"));
@@ -258,6 +269,6 @@ impl FlowModel {
             let v = self.velocity(&ctx, &x, &t)?;
             x = (x + (v * dt)?)?.detach();
         }
-        self.denormalize_actions(&x.reshape((b, k, a))?)
+        self.denormalize_actions(&x.clamp(-1.0f32, 1.0f32)?.reshape((b, k, a))?)
     }
 }

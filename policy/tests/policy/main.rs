@@ -8,3 +8,4 @@ mod determinism;
 mod distill;
 mod flow_learns;
 mod flow_policy;
+mod overfit;
