@@ -80,6 +80,15 @@ pub struct PreparedContext {
     final_film: Tensor,
 }
 
+/// `l` over the tokens of `x` `[B, K, in]` as one `[B·K, in]` matrix product (candle
+/// would otherwise broadcast the weight to `B` small batched products).
+fn per_token(l: &Linear, x: &Tensor) -> Result<Tensor> {
+    let (b, k, d) = x.dims3()?;
+    let y = l.forward(&x.reshape((b * k, d))?)?;
+    let o = y.dim(1)?;
+    y.reshape((b, k, o))
+}
+
 /// `x · (1 + scale) + shift` with `[B, 1, H]` modulation over `[B, K, H]` tokens.
 fn modulate(x: &Tensor, shift: &Tensor, scale: &Tensor) -> Result<Tensor> {
     x.broadcast_mul(&(scale + 1.0)?)?.broadcast_add(shift)
@@ -157,7 +166,7 @@ impl VelocityNet {
         let (b, k, h) = y.dims3()?;
         let nh = self.heads;
         let dh = h / nh;
-        let qkv = block.qkv.forward(y)?;
+        let qkv = per_token(&block.qkv, y)?;
         let split = |i: usize| -> Result<Tensor> {
             qkv.narrow(2, i * h, h)?
                 .reshape((b, k, nh, dh))?
@@ -169,7 +178,7 @@ impl VelocityNet {
         // candle's fused softmax has no backward; this one is built of primitives
         let att = candle_nn::ops::softmax(&att, D::Minus1)?;
         let out = att.matmul(&v)?.transpose(1, 2)?.reshape((b, k, h))?;
-        block.proj.forward(&out)
+        per_token(&block.proj, &out)
     }
 
     /// Velocity `[B, K·A]` at `x_t` `[B, K·A]` for time embeddings `temb`
@@ -181,7 +190,8 @@ impl VelocityNet {
         let t_h = self.time_in.forward(temb)?.unsqueeze(1)?;
         let mut h = self
             .input
-            .forward(&tokens)?
+            .forward(&tokens.reshape((b * k, a))?)?
+            .reshape((b, k, hd))?
             .broadcast_add(&self.pos)?
             .broadcast_add(&(&ctx.h_ctx + t_h)?)?;
         for (block, film_c) in self.blocks.iter().zip(&ctx.film) {
@@ -190,7 +200,7 @@ impl VelocityNet {
             let y = modulate(&layer_norm(&h, LN_EPS)?, &m(0)?, &m(1)?)?;
             h = (&h + self.attention(block, &y)?.broadcast_mul(&m(2)?)?)?;
             let y = modulate(&layer_norm(&h, LN_EPS)?, &m(3)?, &m(4)?)?;
-            let y = block.fc2.forward(&block.fc1.forward(&y)?.silu()?)?;
+            let y = per_token(&block.fc2, &per_token(&block.fc1, &y)?.silu()?)?;
             h = (&h + y.broadcast_mul(&m(5)?)?)?;
         }
         let film = (&ctx.final_film + self.final_time.forward(temb)?.unsqueeze(1)?)?;
@@ -199,6 +209,6 @@ impl VelocityNet {
             &film.narrow(2, 0, hd)?,
             &film.narrow(2, hd, hd)?,
         )?;
-        self.output.forward(&y)?.reshape((b, k * a))
+        per_token(&self.output, &y)?.reshape((b, k * a))
     }
 }

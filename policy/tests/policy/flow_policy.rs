@@ -88,11 +88,11 @@ fn default_model_sizes_follow_the_paper_shapes() {
     let t = ModelConfig::so101(PolicyKind::Teacher, ObsMode::State);
     let (_m, p) = FlowModel::init(&t, 0).unwrap();
     assert_eq!(p.var("state_proj.weight").unwrap().dims(), &[32, 134]);
-    assert_eq!(
-        p.var("velocity.input.weight").unwrap().dims(),
-        &[256, 600],
-        "K = 50 × 12"
-    );
+    // per-step tokens: each of the K = 50 steps' 12 values becomes one 64-wide token
+    assert_eq!(p.var("velocity.input.weight").unwrap().dims(), &[64, 12]);
+    assert_eq!(p.var("velocity.pos").unwrap().dims(), &[50, 64], "K = 50");
+    // the paper-scale model keeps the 600-value chunk's width per token
+    assert_eq!(p.var("velocity.output.weight").unwrap().dims(), &[12, 64]);
     let s = ModelConfig::so101(PolicyKind::Student, ObsMode::State);
     let (_m, ps) = FlowModel::init(&s, 0).unwrap();
     assert_eq!(ps.var("state_proj.weight").unwrap().dims(), &[32, 6]);

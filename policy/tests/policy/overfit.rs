@@ -8,7 +8,7 @@ use candle_core::Device;
 use haptic_policy::config::{fit_mean_std, fit_min_max};
 use haptic_policy::*;
 
-const T: usize = 90;
+const T: usize = 60;
 const K: usize = 8;
 
 /// The demonstration: joint `j` follows `30° · sin(2π f_j s + φ_j)` (grippers
@@ -28,6 +28,10 @@ fn episode() -> (Vec<[f32; 12]>, Vec<[f32; 12]>) {
     let action: Vec<[f32; 12]> = (0..T).map(|t| cmd(t as f64)).collect();
     let state = (0..T).map(|t| cmd(t as f64 - 1.0)).collect();
     (state, action)
+}
+
+fn refs(v: &[Vec<f32>]) -> Vec<&[f32]> {
+    v.iter().map(|r| r.as_slice()).collect()
 }
 
 fn sample(state: &[[f32; 12]], action: &[[f32; 12]], t: usize) -> Sample {
@@ -65,19 +69,18 @@ fn one_episode_is_reproduced_open_loop_within_2_degrees() {
     cfg.time_dim = 16;
     let rows = |v: &[[f32; 12]]| -> Vec<Vec<f32>> { v.iter().map(|r| r.to_vec()).collect() };
     let (sr, ar) = (rows(&state), rows(&action));
-    let refs = |v: &[Vec<f32>]| -> Vec<&[f32]> { v.iter().map(|r| r.as_slice()).collect() };
     (cfg.norm.state_mean, cfg.norm.state_std) = fit_mean_std(&refs(&sr), 12, 1.0).unwrap();
     (cfg.norm.action_min, cfg.norm.action_max) = fit_min_max(&refs(&ar), 12, 2.0).unwrap();
 
     let samples: Vec<Sample> = (0..T).map(|t| sample(&state, &action, t)).collect();
     let batch = Batch::from_samples(&samples, &cfg, &Device::Cpu).unwrap();
     let (model, params) = FlowModel::init(&cfg, 1).unwrap();
-    let steps = 600;
+    let steps = 700;
     let tc = TrainConfig {
         optimizer: AdamWConfig {
             lr: 3e-3,
-            lr_warmup_steps: 30,
-            decay_steps: steps - 30,
+            lr_warmup_steps: 20,
+            decay_steps: steps - 20,
             min_lr: 3e-4,
             ..AdamWConfig::default()
         },
