@@ -171,3 +171,24 @@ fn resume_continues_exactly_and_the_csv_drops_rows_after_the_checkpoint() {
     assert_eq!(steps, vec!["1", "2", "3", "4", "5", "6"]);
     assert!(text.starts_with("step,loss_total,"));
 }
+
+#[test]
+fn a_version_1_checkpoint_is_refused_with_the_reason() {
+    let cfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (model, params) = FlowModel::init(&cfg, 4).unwrap();
+    let tmp = tempdir("format-v1");
+    let dir = tmp.path();
+    save_model(dir, &model, &params, None).unwrap();
+    // what a version-1 model.json held: its format and the flattened MLP's keys
+    let path = dir.join(CONFIG_FILE);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    v["format"] = "haptic-policy/1".into();
+    v["model"].as_object_mut().unwrap().remove("heads");
+    std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+    let msg = load_model(dir).unwrap_err().to_string();
+    assert!(
+        msg.contains("haptic-policy/1") && msg.contains("retrain") && msg.contains(CONFIG_FILE),
+        "{msg}"
+    );
+}
