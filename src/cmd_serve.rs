@@ -255,7 +255,10 @@ pub fn bench(a: &ServeBenchArgs) -> Result<()> {
             ],
             0,
         );
-        obs.object_pose = Some(vec![0.3, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0]);
+        // the object's pose and no carton lid, as long as the model reads it
+        let mut env = vec![0.0f32; meta.environment_dim.unwrap_or(7).max(7)];
+        env[..7].copy_from_slice(&[0.3, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0]);
+        obs.object_pose = Some(env);
         obs.tactile = Some(Default::default());
         obs.instruction = meta.tasks.first().cloned().unwrap_or_default();
         let inputs = c.meta.inputs();

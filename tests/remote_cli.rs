@@ -216,12 +216,19 @@ fn peak_rss_kib(pid: u32) -> u64 {
         .unwrap()
 }
 
+/// The task object's pose (and no carton lid), in `observation.environment_state`'s layout.
+fn object_pose() -> Vec<f32> {
+    let mut v = vec![0.0; haptic_policy::observation::ENV_STATE_DIM];
+    v[..7].copy_from_slice(&[0.3, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0]);
+    v
+}
+
 fn good_request() -> Vec<u8> {
     codec::encode(&codec::map(vec![
         (STATE, codec::f32_array(&[12], &[0.0; 12])),
         (
             "observation.environment_state",
-            codec::f32_array(&[7], &[0.3, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0]),
+            codec::f32_array(&[haptic_policy::observation::ENV_STATE_DIM], &object_pose()),
         ),
         (TASK, rmpv::Value::from("jar")),
     ]))

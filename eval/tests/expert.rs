@@ -37,14 +37,20 @@ fn expert_succeeds_on_at_least_19_of_20_seeds_per_task() {
 }
 
 #[test]
-fn over_squeeze_damages_and_is_never_a_success() {
+fn over_squeeze_presses_to_the_torque_limit_and_breaks_the_waffles() {
+    // LeRobot's 50 % gripper torque: at most 29.4 N a pad. That cracks the waffles
+    // (10-20 N) every time, but only the weakest eggs (27-45 N) and no jar (a dent of
+    // 0.2-0.5 mm past its 20-30 N yield, under the 1 mm tolerance)
     for task in TASKS {
         let o = outcomes(task, Fault::OverSqueeze);
-        let damaged = o.iter().filter(|o| o.damage).count();
-        assert!(damaged >= 18, "{task}: only {damaged}/20 damaged");
         assert!(
-            o.iter().all(|o| !o.success),
-            "{task}: a faulty episode was labelled success"
+            o.iter().all(|o| o.peak_force_n > 25.0),
+            "{task}: an over-squeeze stayed gentle: {:?}",
+            o.iter().map(|o| o.peak_force_n).collect::<Vec<_>>()
+        );
+        assert!(
+            o.iter().all(|o| !(o.damage && o.success)),
+            "{task}: a damaged episode was labelled success"
         );
         // the damage trace rises to 1 for the broken ones
         assert!(
@@ -52,6 +58,14 @@ fn over_squeeze_damages_and_is_never_a_success() {
                 .filter(|o| o.damage)
                 .all(|o| o.damage_trace.iter().any(|d| *d >= 1.0))
         );
+        if task == "waffles" {
+            let damaged = o.iter().filter(|o| o.damage).count();
+            assert!(damaged >= 18, "{task}: only {damaged}/20 damaged");
+            assert!(
+                o.iter().all(|o| !o.success),
+                "{task}: a crushed pack succeeded"
+            );
+        }
     }
 }
 
@@ -70,7 +84,7 @@ fn under_grip_slips_or_drops_and_is_never_a_success() {
 
 #[test]
 fn mixed_faults_alternate_by_seed() {
-    let s = Scenario::resolve("egg").unwrap();
+    let s = Scenario::resolve("waffles").unwrap();
     let even = run_expert(&s, 4, Fault::Mix).unwrap();
     let odd = run_expert(&s, 5, Fault::Mix).unwrap();
     assert!(even.damage && !even.success, "{even:?}");

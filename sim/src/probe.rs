@@ -227,7 +227,7 @@ impl Probe {
     /// Sets the pressing force (N, downwards) and the indenter's target position on
     /// the pad (m; x along the columns, y towards row 0, from the pad centre).
     pub fn set(&mut self, force_n: f64, offset: [f64; 2]) -> Result<()> {
-        if !(force_n >= 0.0 && force_n <= MAX_FORCE_N) {
+        if !(0.0..=MAX_FORCE_N).contains(&force_n) {
             return Err(SimError::Invalid {
                 what: "probe force".into(),
                 message: format!(

@@ -22,7 +22,8 @@ def observation(meta):
             obs[key] = np.zeros(meta["state_dim"], dtype=np.float32)
             obs[key][5] = obs[key][11] = 50.0  # grippers half open (LeRobot 0..100)
         elif key == "observation.environment_state":
-            obs[key] = np.array([0.3, -0.05, 0.05, 1, 0, 0, 0], dtype=np.float32)[: meta["environment_dim"]]
+            obs[key] = np.zeros(meta["environment_dim"], dtype=np.float32)
+            obs[key][:7] = [0.3, -0.05, 0.05, 1, 0, 0, 0]  # object pose; no carton lid
         elif key == "observation.tactile":
             obs[key] = np.zeros((2, 10, 10), dtype=np.float32)
         elif key.startswith("observation.images."):

@@ -167,7 +167,8 @@ pub fn replay_episode(ds: &Dataset, index: usize) -> Result<ReplayedEpisode> {
                 }
                 if let (Some(adr), Some(e)) = (free_qpos, &env) {
                     let q = twin.data_mut().qpos_mut();
-                    for (i, v) in e[k].iter().enumerate() {
+                    // the first 7 values are the object's pose (the free joint's qpos)
+                    for (i, v) in e[k].iter().take(7).enumerate() {
                         q[adr + i] = *v as f64;
                     }
                 }

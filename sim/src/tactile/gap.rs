@@ -44,7 +44,7 @@ impl SurfaceRelief {
                         "surface.ridge_m {ridge_m} must be in (0, pitch_m = {pitch_m})"
                     ));
                 }
-                if !(depth_m >= 0.0 && depth_m < 0.01) {
+                if !(0.0..0.01).contains(&depth_m) {
                     return Err(format!("surface.depth_m {depth_m} is outside [0, 0.01)"));
                 }
                 Ok(())
