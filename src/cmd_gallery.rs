@@ -105,7 +105,9 @@ fn shot_ticks(s: &Scenario, seed: u64) -> Result<Vec<usize>> {
 
 /// The three cameras at each of `ticks`, in shot order.
 fn render_ticks(s: &Scenario, seed: u64, ticks: &[usize], w: u32, h: u32) -> Result<Vec<Image>> {
-    let shots: Rc<RefCell<Vec<(usize, Vec<Image>)>>> = Rc::default();
+    // (tick, the three cameras' images), filled by the expert's per-tick hook
+    type Shots = Vec<(usize, Vec<Image>)>;
+    let shots: Rc<RefCell<Shots>> = Rc::default();
     let (out, want) = (shots.clone(), ticks.to_vec());
     let mut rig: Option<CameraRig> = None;
     let hook = Box::new(move |twin: &mut haptic_sim::Twin, tick: usize| {

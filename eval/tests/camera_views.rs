@@ -20,7 +20,10 @@ const SIZE: u32 = 48;
 
 /// Share of `top` and `wrist_right` pixels showing the task object, at every tick of
 /// one expert episode, with the frames where the expert's phases start.
-fn coverage(task: &str) -> (Vec<(f64, f64)>, Vec<(String, usize)>) {
+/// Per tick (top share, wrist_right share), and each phase's name and first tick.
+type Coverage = (Vec<(f64, f64)>, Vec<(String, usize)>);
+
+fn coverage(task: &str) -> Coverage {
     let s = Scenario::resolve(task).unwrap();
     let rows: Rc<RefCell<Vec<(f64, f64)>>> = Rc::default();
     let out = rows.clone();
