@@ -169,12 +169,9 @@ impl Calibration {
             let tasks: std::collections::BTreeSet<i64> =
                 episodes.iter().map(|e| e.task_index).collect();
             for task in tasks {
-                let own: Vec<EpisodeInput> = episodes
-                    .iter()
-                    .filter(|e| e.task_index == task)
-                    .cloned()
-                    .collect();
-                cal.tasks.insert(task, thresholds(&own, scale, cfg)?);
+                let own: Vec<&EpisodeInput> =
+                    episodes.iter().filter(|e| e.task_index == task).collect();
+                cal.tasks.insert(task, thresholds_over(&own, scale, cfg)?);
             }
         }
         Ok(cal)
@@ -224,11 +221,20 @@ pub fn thresholds(
     scale: f64,
     cfg: &RewardConfig,
 ) -> RewardResult<Thresholds> {
+    thresholds_over(&episodes.iter().collect::<Vec<_>>(), scale, cfg)
+}
+
+/// [`thresholds`] over some of a dataset's episodes (one task's), without copying them.
+fn thresholds_over(
+    episodes: &[&EpisodeInput],
+    scale: f64,
+    cfg: &RewardConfig,
+) -> RewardResult<Thresholds> {
     let (mut f, mut p, mut c) = (Vec::new(), Vec::new(), Vec::new());
     let (mut asym, mut dcop, mut df) = (Vec::new(), Vec::new(), Vec::new());
     let demo = |e: &EpisodeInput| e.success && !e.injected_fault;
-    let any_demo = episodes.iter().any(demo);
-    for ep in episodes {
+    let any_demo = episodes.iter().any(|e| demo(e));
+    for &ep in episodes {
         if cfg.calibrate_on_success && any_demo && !demo(ep) {
             continue;
         }

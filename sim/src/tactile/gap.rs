@@ -164,31 +164,23 @@ impl GeomQuery {
         Some(toi - BACK + recess)
     }
 
-    /// Signed distance (m, negative inside) from world point `x` to the smooth
-    /// surface, and how much deeper the relief lies where `x` projects.
-    pub(super) fn signed_distance(&self, x: [f64; 3]) -> (f64, f64) {
+    /// Signed distance (m, negative inside) from world point `x` to the smooth surface
+    /// (the relief is for the skin's gaps only, see [`GeomQuery::gap_along`]).
+    pub(super) fn signed_distance(&self, x: [f64; 3]) -> f64 {
         let p = self.rot.transpose() * (Vector3::from(x) - self.pos);
         let project = |shape: &dyn PointQuery, p: Point3<f64>| {
             let proj = shape.project_local_point(&p, false);
             let d = (proj.point - p).norm();
-            (if proj.is_inside { -d } else { d }, proj.point.coords)
+            if proj.is_inside { -d } else { d }
         };
-        let (d, q) = match &self.query {
+        match &self.query {
             Query::Box(b) => project(b, p.into()),
             Query::Sphere(b) => project(b, p.into()),
             Query::Capsule(c) => project(c, p.into()),
-            Query::Cylinder(c) => {
-                let (d, q) = project(c, Point3::new(p.x, p.z, p.y));
-                (d, Vector3::new(q.x, q.z, q.y))
-            }
+            Query::Cylinder(c) => project(c, Point3::new(p.x, p.z, p.y)),
             Query::Plane(h) => project(h, p.into()),
-            Query::Ellipsoid(r) => (ellipsoid_distance(&p, r), p),
-        };
-        let recess = match (&self.relief, &self.query) {
-            (Some(relief), Query::Box(b)) => relief.recess(&q, &b.half_extents),
-            _ => 0.0,
-        };
-        (d, recess)
+            Query::Ellipsoid(r) => ellipsoid_distance(&p, r),
+        }
     }
 }
 

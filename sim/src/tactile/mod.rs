@@ -326,7 +326,7 @@ fn primitive_depths(twin: &Twin, pad: &PadHandle, others: &[usize]) -> Option<De
     for (i, row) in depth.iter_mut().enumerate() {
         for (j, d) in row.iter_mut().enumerate() {
             for q in &queries {
-                *d = d.max(-q.signed_distance(world[i * COLS + j]).0);
+                *d = d.max(-q.signed_distance(world[i * COLS + j]));
             }
         }
     }
