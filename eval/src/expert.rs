@@ -9,6 +9,7 @@
 //!   little to hold the object against gravity, so it slips or drops on the lift.
 
 use haptic_sim::kinematics::ToolTarget;
+use haptic_sim::mujoco_rs::prelude::MjtObjBase;
 use haptic_sim::{Shape, Side};
 use serde::Serialize;
 
@@ -63,6 +64,25 @@ const SIDE_TILT: f64 = 0.7;
 
 /// Cartesian speed of the tool (m/s).
 const SPEED: f64 = 0.12;
+/// Speed of the first and last centimetres of a carry: lift-off and set-down (m/s).
+/// Picking and placing are a slow break or make of contact around a fast transport
+/// (Woodworth's two-component account of aimed movements). At the transport speed the
+/// servo-tracked arm lags its targets by a few millimetres and overshoots at the stop:
+/// the held jar touched the box floor tilted and bounced between the pads (a one-frame
+/// swing from 11 / 11 N to 23 / 7 N), and at lift-off its weight came onto the pads in
+/// one jolt; the tactile slip rule rightly read both as slip, in a quarter of the clean
+/// demonstrations. A quarter of the transport speed makes and breaks contact without it.
+const CONTACT_SPEED: f64 = 0.03;
+/// Height of the slow lift-off and set-down (m).
+const CONTACT_M: f64 = 0.015;
+/// The approach ends when the palm (the gripper body's rail behind the fingers) comes
+/// this close to the object (m), as a hand stops before its palm meets what it grasps.
+/// At full depth the 40-degree side approach drove the rail's upper edge 2.4 mm into
+/// the jar (its radius, 32.5 mm, reaches past the rail's 40 mm set-back once tilted):
+/// 28 N pressing the jar into the table before the pads closed, one pad then loaded
+/// to 38 N against the other's 4 N. The arm's lag behind its targets adds a millimetre
+/// or two after the stop.
+const PALM_CLEARANCE_M: f64 = 0.004;
 /// Servo closing step per control tick while seeking the grip force (rad).
 const CLOSE_STEP: f64 = 0.004;
 
@@ -136,12 +156,24 @@ impl Run {
 
     /// Moves the tool in a straight line to `goal` (joint targets from IK each tick).
     fn move_to(&mut self, goal: [f64; 3], holding: bool) -> Result<()> {
+        self.move_at(goal, holding, SPEED, None)
+    }
+
+    /// [`Self::move_to`] at `speed` (m/s); with `palm = [palm geom, object geom]` the
+    /// move ends early once the palm comes within [`PALM_CLEARANCE_M`] of the object.
+    fn move_at(
+        &mut self,
+        goal: [f64; 3],
+        holding: bool,
+        speed: f64,
+        palm: Option<[usize; 2]>,
+    ) -> Result<()> {
         let start = self.tool()?;
         let dist = ((goal[0] - start[0]).powi(2)
             + (goal[1] - start[1]).powi(2)
             + (goal[2] - start[2]).powi(2))
         .sqrt();
-        let ticks = ((dist / SPEED) * self.ep.scenario.control_hz)
+        let ticks = ((dist / speed) * self.ep.scenario.control_hz)
             .ceil()
             .max(8.0) as usize;
         for k in 1..=ticks {
@@ -155,6 +187,12 @@ impl Run {
             self.tick()?;
             if self.ep.timed_out() {
                 break;
+            }
+            if let Some([a, b]) = palm {
+                let gap = self.ep.twin.data_mut().geom_distance(a, b, 0.05, None);
+                if gap < PALM_CLEARANCE_M {
+                    break;
+                }
             }
         }
         // settle on the goal
@@ -447,7 +485,11 @@ pub fn run_expert_hooked(
     run.phase("reach");
     run.move_joints_to(pre)?;
     run.phase("approach");
-    run.move_to(grasp, false)?;
+    let palm = [
+        run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, "right_gripper_rail")?,
+        run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, &obj.name)?,
+    ];
+    run.move_at(grasp, false, SPEED, Some(palm))?;
     // grasp: close until the pads carry the force goal (or the fault's squeeze)
     run.phase("grasp");
     let mut settled = 0;
@@ -473,15 +515,22 @@ pub fn run_expert_hooked(
         );
     }
     run.watch.hold(&run.ep)?;
-    // lift, carry, lower
+    // lift, carry, lower, from where the approach stopped (short of the grasp point
+    // where the palm would meet the object); the object, not the tool, goes to the
+    // target's centre
+    let grasp = [tool[0], tool[1], grasp[2]];
+    let held = [tool[0] - o[0], tool[1] - o[1]];
     let lifted = [grasp[0], grasp[1], grasp[2] + exp.lift_m];
     run.phase("lift");
     run.move_to(lifted, true)?;
-    let t = scenario.task.target_centre;
+    let centre = scenario.task.target_centre;
+    let t = [centre[0] + held[0], centre[1] + held[1]];
     run.phase("carry");
     run.move_to([t[0], t[1], lifted[2]], true)?;
     run.phase("place");
-    run.move_to([t[0], t[1], grasp[2] + 0.004], true)?;
+    let release_z = grasp[2] + 0.004;
+    run.move_to([t[0], t[1], release_z + CONTACT_M], true)?;
+    run.move_at([t[0], t[1], release_z], true, CONTACT_SPEED, None)?;
     if debug {
         eprintln!(
             "placed: tool {:?} object {:?} force {:.2} N slip {} drop {}",

@@ -27,6 +27,17 @@ clip_to_unit = false
 active_threshold = 0.05
 # Holding: the gripper is closed and at least this many sides (1 or 2) are active.
 holding_min_sides = 1
+# ... and has been for this many consecutive frames: the paper's h_t is "stable contact
+# while the gripper remains closed". While a grip forms, the first taxels of each pad
+# turn on one by one and the CoP of a pad carrying a few tenths of a newton wanders by
+# a fifth of the pad between frames (the twin's clean jar grasps: right pad 0.23 ->
+# 0.88 N, CoP moving 0.13 of the pad in one frame), which is no slip. The loading
+# phase of a human precision grip, first touch to a stable grip force, lasts about
+# 0.1-0.2 s (Johansson & Westling 1984): 6 frames is 0.2 s at the datasets' 30 fps.
+# 1 = the paper's rule read literally (holding from the first closed, touching frame),
+# the default: a light grip that loses the object within 0.2 s of closing (under-grip
+# waffles) then never holds, and 6 frames flagged 0% of those against 70% at 1.
+holding_dwell = 1
 # The gripper counts as closed when its command (LeRobot 0..100) is tighter than its
 # measured position by more than this. Negative: slack allowed. A grip of a few newtons
 # leads the fingers by under one unit (the pads' 40 kN/m spring: 0.25 mm = 0.55 units
@@ -57,10 +68,12 @@ q_delta = 0.95
 # c_op: CoP jump threshold, a quantile of |dCoP| between consecutive holding steps.
 # d_f: force-drop threshold, a quantile of |df| between consecutive holding steps.
 # A demonstration's grasp does not slip, so slip is a step change beyond nearly all of
-# theirs: the 99.9th percentile (at p99, 1 % of a steady grasp's steps, i.e. several
-# in every demonstration, would count as slip).
-q_c_op = 0.999
-q_d_f = 0.999
+# theirs. The level is a per-test false-alarm rate, and a clean episode runs about 240
+# tests (120 holding frames x 2 pads): at a level q it "slips" with a chance near
+# 1 - q^240, 21% at q = 0.999 (measured on `generate --paper`: 11-20% of clean episodes
+# flagged) and 2.4% at q = 0.9999 (measured: 2-3%).
+q_c_op = 0.9999
+q_d_f = 0.9999
 # Floors under c_op (unit-square units; one taxel pitch is 0.1) and d_f (normalised), so
 # that a noiseless, steady grasp does not turn every tiny wobble into slip.
 min_c_op = 0.05
@@ -118,6 +131,8 @@ pub struct RewardConfig {
     pub active_threshold: f64,
     /// Holding needs the gripper closed and at least this many active sides (1 or 2).
     pub holding_min_sides: u8,
+    /// ... for at least this many consecutive frames (1: from the first such frame).
+    pub holding_dwell: u32,
     /// Gripper closed: command below the measured position by more than this (0..100).
     pub gripper_lead: f64,
     /// The paper's ε in the concentration and CoP denominators (normalised units).
@@ -197,6 +212,7 @@ impl Default for RewardConfig {
             calibrate_on_success: true,
             calibrate_per_task: true,
             holding_min_sides: 1,
+            holding_dwell: 1,
             gripper_lead: -1.0,
             eps: 1e-6,
             q_f_min: 0.05,
@@ -204,8 +220,8 @@ impl Default for RewardConfig {
             q_p_max: 0.95,
             q_c_max: 0.95,
             q_delta: 0.95,
-            q_c_op: 0.999,
-            q_d_f: 0.999,
+            q_c_op: 0.9999,
+            q_d_f: 0.9999,
             min_c_op: 0.05,
             min_d_f: 0.01,
             lambda_high: 25.0,
@@ -337,6 +353,13 @@ impl RewardConfig {
                 "holding_min_sides",
                 self.holding_min_sides.to_string(),
                 "1 or 2",
+            ));
+        }
+        if self.holding_dwell == 0 {
+            return Err(out_of_range(
+                "holding_dwell",
+                "0".into(),
+                "at least 1 frame",
             ));
         }
         if self.chunk_horizon == 0 {

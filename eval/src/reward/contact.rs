@@ -102,6 +102,26 @@ impl StepContact {
     }
 }
 
+/// The holding dwell over an episode's frames: [`StepContact::new`] sees one frame, so
+/// its `holding` says only "closed and touching"; [`Self::apply`], called on each
+/// frame in order, keeps it only once that has lasted `holding_dwell` frames.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HoldingDwell {
+    run: u32,
+}
+
+impl HoldingDwell {
+    /// Counts this frame and clears `c.holding` while the run is shorter than `dwell`.
+    pub fn apply(&mut self, c: &mut StepContact, dwell: u32) {
+        if c.holding {
+            self.run = self.run.saturating_add(1);
+            c.holding = self.run >= dwell;
+        } else {
+            self.run = 0;
+        }
+    }
+}
+
 /// Change of one side between consecutive steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SideDelta {
@@ -195,6 +215,28 @@ mod tests {
         // an empty map: all zero
         let s = side_stats(&[[0.0_f32; 3]; 3], 1.0, false, 1e-6);
         assert_eq!(s, SideStats::default());
+    }
+
+    #[test]
+    fn holding_starts_after_the_dwell_and_restarts_after_a_break() {
+        let cfg = RewardConfig::default();
+        let touching = [uniform(0.1), uniform(0.1)];
+        let closed = [true, true, true, false, true, true, true, true];
+        let mut dwell = HoldingDwell::default();
+        let held: Vec<bool> = closed
+            .iter()
+            .map(|&g| {
+                let mut c = StepContact::new(&touching, g, 1.0, &cfg);
+                dwell.apply(&mut c, 3);
+                c.holding
+            })
+            .collect();
+        assert_eq!(held, [false, false, true, false, false, false, true, true]);
+        // dwell 1 is the one-frame rule
+        let mut dwell = HoldingDwell::default();
+        let mut c = StepContact::new(&touching, true, 1.0, &cfg);
+        dwell.apply(&mut c, 1);
+        assert!(c.holding);
     }
 
     #[test]

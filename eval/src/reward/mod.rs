@@ -22,7 +22,8 @@
 //!   and silence the peak-pressure term.
 //! - *Active side*: its normalised peak taxel `p` exceeds `active_threshold` (0.05): any one
 //!   taxel in contact makes the pad active, whatever the contact area.
-//! - *Holding*: `h_t` = gripper closed ∧ at least `holding_min_sides` (1) active sides.
+//! - *Holding*: `h_t` = gripper closed ∧ at least `holding_min_sides` (1) active sides,
+//!   for `holding_dwell` (1) consecutive frames ("stable contact").
 //! - *Δcop, Δf at t* compare with `t − 1`, only when both `t − 1` and `t` are holding and
 //!   only for sides active at both; there is none at `t = 0`, so the first holding step of a
 //!   grasp never slips. Slip needs `h_t = 1`, as in the paper.
@@ -58,7 +59,7 @@ use std::collections::BTreeSet;
 pub use calibration::{Calibration, Thresholds};
 pub use config::{DEFAULT_REWARD_TOML, RewardConfig};
 pub use contact::{
-    GRIPPER_LEAD, LEFT, RIGHT, SIDES, SideStats, StepContact, TAXEL_COLS, TAXEL_ROWS, TactileFrame,
+    GRIPPER_LEAD, HoldingDwell, LEFT, RIGHT, SIDES, SideStats, StepContact, TAXEL_COLS, TAXEL_ROWS, TactileFrame,
     TactileMap, gripper_closing, side_stats,
 };
 pub use episode::{EpisodeInput, EpisodeScore, StepScore, chunk_returns, score_episode};

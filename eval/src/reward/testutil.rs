@@ -48,6 +48,8 @@ pub(crate) fn episode(frames: Vec<TactileFrame>, closed: Vec<bool>) -> EpisodeIn
 pub(crate) fn test_config() -> RewardConfig {
     RewardConfig {
         active_threshold: 0.01,
+        // the hand-worked cases hold from their first closed, touching frame
+        holding_dwell: 1,
         ..RewardConfig::default()
     }
 }
