@@ -191,6 +191,9 @@ impl Run {
             if let Some([a, b]) = palm {
                 let gap = self.ep.twin.data_mut().geom_distance(a, b, 0.05, None);
                 if gap < PALM_CLEARANCE_M {
+                    if std::env::var_os("HAPTIC_TWIN_DEBUG_EXPERT").is_some() {
+                        eprintln!("approach: palm {gap:.4} m from the object at {k}/{ticks}");
+                    }
                     break;
                 }
             }
@@ -486,7 +489,9 @@ pub fn run_expert_hooked(
     run.move_joints_to(pre)?;
     run.phase("approach");
     let palm = [
-        run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, "right_gripper_rail")?,
+        run.ep
+            .twin
+            .id(MjtObjBase::mjOBJ_GEOM, "right_gripper_rail")?,
         run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, &obj.name)?,
     ];
     run.move_at(grasp, false, SPEED, Some(palm))?;
