@@ -219,6 +219,14 @@ pub struct Episode {
 /// the tick's targets are set: what the observation of that tick sees.
 pub type TickHook = Box<dyn FnMut(&mut Twin, usize) -> Result<()>>;
 
+/// The left arm's resting pose (servo radians): folded back, out of the way. In the
+/// single-arm tasks it starts there and the expert holds it there, so a policy that
+/// holds its masked (idle) joints at the first observed state commands what the
+/// demonstrations did (it used to start at zero and fold on the first ticks, and
+/// policies held it at zero, 52-86 degrees from the demonstrations, an arm pose and
+/// joint-state input the training data never showed after its first second).
+pub const LEFT_HOME: [f64; 6] = [0.0, -1.5, 1.4, 0.9, 0.0, 0.0];
+
 /// Draws a uniform number in `[lo, hi]`.
 fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * (rng.uniform() - f64::EPSILON).max(0.0)
@@ -242,7 +250,11 @@ impl Episode {
         }
         let mut spec = scenario.scene_spec();
         spec.objects = objects.clone();
-        let twin = Twin::new(&spec)?;
+        let mut twin = Twin::new(&spec)?;
+        if scenario.task.lid.is_none() && twin.sides().contains(&Side::Left) {
+            // the single-arm tasks' idle left arm starts where it rests
+            twin.set_servo_positions(Side::Left, LEFT_HOME)?;
+        }
         let tactile = TactileArray::new(
             &twin,
             TactileConfig {

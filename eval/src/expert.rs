@@ -56,8 +56,7 @@ impl std::str::FromStr for Fault {
     }
 }
 
-/// The left arm's resting pose (servo radians): folded back, out of the way.
-pub const LEFT_HOME: [f64; 6] = [0.0, -1.5, 1.4, 0.9, 0.0, 0.0];
+pub use crate::episode::LEFT_HOME;
 
 /// Downward tilt of the side approach (rad).
 const SIDE_TILT: f64 = 0.7;

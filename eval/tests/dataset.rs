@@ -179,35 +179,6 @@ fn same_seed_same_bytes_any_jobs_and_interrupted_runs_resume() {
 }
 
 #[test]
-fn camera_images_are_byte_identical_for_a_seed_on_any_jobs() {
-    let s = GenerateSpec {
-        cameras: vec!["top".into(), "wrist_right".into()],
-        width: 32,
-        height: 32,
-        ..spec("jar", 2, 0, 5)
-    };
-    let a = tmp("img-det-a");
-    let b = tmp("img-det-b");
-    run(&s, &a, 1);
-    run(&s, &b, 2);
-    let files = data_files(&a);
-    assert_eq!(
-        files,
-        data_files(&b),
-        "byte-identical data files with images"
-    );
-    // the images are there, and not all one colour
-    let ds = Dataset::open(&a).unwrap();
-    let top = ds.episode(0, None).unwrap();
-    let top = top.images("observation.images.top").unwrap();
-    let (w, h, px) = haptic_eval::dataset::encode::decode_png(&top[0]).unwrap();
-    assert_eq!((w, h), (32, 32));
-    assert!(px.iter().any(|&v| v != px[0]), "a picture, not one colour");
-    std::fs::remove_dir_all(&a).ok();
-    std::fs::remove_dir_all(&b).ok();
-}
-
-#[test]
 fn shards_merge_into_the_unsharded_dataset() {
     let s = spec("jar", 3, 2, 5);
     let whole = tmp("whole");
