@@ -63,16 +63,16 @@ const SIDE_TILT: f64 = 0.7;
 
 /// Cartesian speed of the tool (m/s).
 const SPEED: f64 = 0.12;
-/// Speed of the first and last centimetres of a carry: lift-off and set-down (m/s).
-/// Picking and placing are a slow break or make of contact around a fast transport
-/// (Woodworth's two-component account of aimed movements). At the transport speed the
-/// servo-tracked arm lags its targets by a few millimetres and overshoots at the stop:
-/// the held jar touched the box floor tilted and bounced between the pads (a one-frame
-/// swing from 11 / 11 N to 23 / 7 N), and at lift-off its weight came onto the pads in
-/// one jolt; the tactile slip rule rightly read both as slip, in a quarter of the clean
-/// demonstrations. A quarter of the transport speed makes and breaks contact without it.
+/// Speed of the last centimetres of a set-down (m/s). Placing is a fast transport then
+/// a slow homing-in (Woodworth's two-component account of aimed movements). At the
+/// transport speed the servo-tracked arm lags its targets by a few millimetres and
+/// overshoots at the stop: the held jar touched the box floor tilted and bounced
+/// between the pads (a one-frame swing from 11 / 11 N to 23 / 7 N), which the tactile
+/// slip rule rightly read as slip. A quarter of the transport speed sets it down
+/// without that jolt. (A slow lift-off too was tried and left out: it made the
+/// under-grip slips so gentle that the slip rule missed most of them.)
 const CONTACT_SPEED: f64 = 0.03;
-/// Height of the slow lift-off and set-down (m).
+/// Height of the slow set-down (m).
 const CONTACT_M: f64 = 0.015;
 /// The approach ends when the palm (the gripper body's rail behind the fingers) comes
 /// this close to the object (m), as a hand stops before its palm meets what it grasps.
