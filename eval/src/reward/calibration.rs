@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::RewardConfig;
-use super::contact::{HoldingDwell, SIDES, StepContact, side_deltas};
+use super::contact::{SIDES, StepContact, episode_contacts, side_deltas};
 use super::episode::EpisodeInput;
 use super::error::RewardResult;
 use super::stats::quantile;
@@ -239,10 +239,7 @@ fn thresholds_over(
             continue;
         }
         let mut prev: Option<StepContact> = None;
-        let mut dwell = HoldingDwell::default();
-        for (frame, &closed) in ep.tactile.iter().zip(&ep.gripper_closed) {
-            let mut cur = StepContact::new(frame, closed, scale, cfg);
-            dwell.apply(&mut cur, cfg.holding_dwell);
+        for cur in episode_contacts(&ep.tactile, &ep.gripper_closed, scale, cfg) {
             // contact samples: active sides at holding steps
             if cur.holding {
                 for s in (0..SIDES).filter(|&s| cur.active[s]) {

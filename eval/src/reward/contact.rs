@@ -102,24 +102,29 @@ impl StepContact {
     }
 }
 
-/// The holding dwell over an episode's frames: [`StepContact::new`] sees one frame, so
-/// its `holding` says only "closed and touching"; [`Self::apply`], called on each
-/// frame in order, keeps it only once that has lasted `holding_dwell` frames.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct HoldingDwell {
-    run: u32,
-}
-
-impl HoldingDwell {
-    /// Counts this frame and clears `c.holding` while the run is shorter than `dwell`.
-    pub fn apply(&mut self, c: &mut StepContact, dwell: u32) {
-        if c.holding {
-            self.run = self.run.saturating_add(1);
-            c.holding = self.run >= dwell;
-        } else {
-            self.run = 0;
-        }
-    }
+/// The contact state of each frame of an episode, in order: [`StepContact::new`] on
+/// each frame, with `holding` kept only once "closed and touching" has lasted
+/// `cfg.holding_dwell` consecutive frames. Calibration and scoring both read it.
+pub fn episode_contacts<'a>(
+    tactile: &'a [TactileFrame],
+    gripper_closed: &'a [bool],
+    scale: f64,
+    cfg: &'a RewardConfig,
+) -> impl Iterator<Item = StepContact> + 'a {
+    let mut run = 0u32;
+    tactile
+        .iter()
+        .zip(gripper_closed)
+        .map(move |(frame, &closed)| {
+            let mut c = StepContact::new(frame, closed, scale, cfg);
+            if c.holding {
+                run = run.saturating_add(1);
+                c.holding = run >= cfg.holding_dwell;
+            } else {
+                run = 0;
+            }
+            c
+        })
 }
 
 /// Change of one side between consecutive steps.
@@ -219,24 +224,20 @@ mod tests {
 
     #[test]
     fn holding_starts_after_the_dwell_and_restarts_after_a_break() {
-        let cfg = RewardConfig::default();
+        let cfg = RewardConfig {
+            holding_dwell: 3,
+            ..RewardConfig::default()
+        };
         let touching = [uniform(0.1), uniform(0.1)];
+        let frames = [touching; 8];
         let closed = [true, true, true, false, true, true, true, true];
-        let mut dwell = HoldingDwell::default();
-        let held: Vec<bool> = closed
-            .iter()
-            .map(|&g| {
-                let mut c = StepContact::new(&touching, g, 1.0, &cfg);
-                dwell.apply(&mut c, 3);
-                c.holding
-            })
+        let held: Vec<bool> = episode_contacts(&frames, &closed, 1.0, &cfg)
+            .map(|c| c.holding)
             .collect();
         assert_eq!(held, [false, false, true, false, false, false, true, true]);
         // dwell 1 is the one-frame rule
-        let mut dwell = HoldingDwell::default();
-        let mut c = StepContact::new(&touching, true, 1.0, &cfg);
-        dwell.apply(&mut c, 1);
-        assert!(c.holding);
+        let cfg = RewardConfig::default();
+        assert!(episode_contacts(&frames[..1], &[true], 1.0, &cfg).all(|c| c.holding));
     }
 
     #[test]

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::calibration::Calibration;
 use super::config::RewardConfig;
-use super::contact::{HoldingDwell, StepContact, TactileFrame, side_deltas};
+use super::contact::{StepContact, TactileFrame, episode_contacts, side_deltas};
 use super::error::{RewardError, RewardResult};
 use super::stats::quantile;
 use super::step::{RewardTerms, exceedance, is_slip, step_terms};
@@ -107,10 +107,7 @@ pub struct EpisodeScore {
 pub fn score_episode(ep: &EpisodeInput, cfg: &RewardConfig, cal: &Calibration) -> EpisodeScore {
     let mut steps: Vec<StepScore> = Vec::with_capacity(ep.len());
     let mut prev: Option<StepContact> = None;
-    let mut dwell = HoldingDwell::default();
-    for (frame, &closed) in ep.tactile.iter().zip(&ep.gripper_closed) {
-        let mut contact = StepContact::new(frame, closed, cal.scale, cfg);
-        dwell.apply(&mut contact, cfg.holding_dwell);
+    for contact in episode_contacts(&ep.tactile, &ep.gripper_closed, cal.scale, cfg) {
         let slip = is_slip(&side_deltas(prev.as_ref(), &contact), cal);
         let terms = step_terms(&contact, slip, cal);
         steps.push(StepScore {

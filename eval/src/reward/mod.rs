@@ -59,8 +59,8 @@ use std::collections::BTreeSet;
 pub use calibration::{Calibration, Thresholds};
 pub use config::{DEFAULT_REWARD_TOML, RewardConfig};
 pub use contact::{
-    GRIPPER_LEAD, HoldingDwell, LEFT, RIGHT, SIDES, SideStats, StepContact, TAXEL_COLS, TAXEL_ROWS,
-    TactileFrame, TactileMap, gripper_closing, side_stats,
+    GRIPPER_LEAD, LEFT, RIGHT, SIDES, SideStats, StepContact, TAXEL_COLS, TAXEL_ROWS, TactileFrame,
+    TactileMap, episode_contacts, gripper_closing, side_stats,
 };
 pub use episode::{EpisodeInput, EpisodeScore, StepScore, chunk_returns, score_episode};
 pub use error::{RewardError, RewardResult};
