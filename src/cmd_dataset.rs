@@ -480,6 +480,7 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
                 "jobs2_over_jobs1": ratio,
                 "round_ratios": ratios,
                 "cameras_over_no_cameras": camera_share,
+                "llvmpipe_threads": std::env::var(haptic_sim::camera::LLVMPIPE_THREADS_VAR).ok(),
             }))?
         );
         return Ok(());
@@ -507,6 +508,11 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
         say!(
             "3 cameras 128x128 / no cameras (2 jobs): {:.1}% of the episode rate",
             100.0 * c
+        );
+        let lp = haptic_sim::camera::LLVMPIPE_THREADS_VAR;
+        say!(
+            "software rasterizer threads: {lp}={} (0: draw in the worker's own thread)",
+            std::env::var(lp).unwrap_or_else(|_| "unset".into())
         );
     }
     Ok(())

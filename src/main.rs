@@ -238,6 +238,8 @@ enum SceneAction {
 }
 
 fn main() -> ExitCode {
+    // SAFETY: the first statement of `main`: no other thread exists yet.
+    unsafe { haptic_sim::camera::prefer_unthreaded_rasterizer() };
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,

@@ -288,3 +288,46 @@ fn other_peoples_lerobot_datasets_read_and_get_named_errors() {
     assert!(String::from_utf8_lossy(&info.stdout).contains("2 episodes, 7 frames"));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `dataset bench --json`: rates for the no-camera and camera runs, and the software
+/// rasterizer's thread setting in effect (haptic-twin's `0` unless the user set one).
+#[test]
+fn dataset_bench_reports_the_camera_share_and_rasterizer_threads() {
+    let run = |lp: Option<&str>| -> serde_json::Value {
+        let mut c = bin();
+        c.args([
+            "dataset",
+            "bench",
+            "--episodes",
+            "1",
+            "--rounds",
+            "1",
+            "--camera-episodes",
+            "1",
+            "--json",
+        ]);
+        match lp {
+            Some(v) => c.env("LP_NUM_THREADS", v),
+            None => c.env_remove("LP_NUM_THREADS"),
+        };
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let v = run(None);
+    assert_eq!(v["llvmpipe_threads"], "0", "{v}");
+    let share = v["cameras_over_no_cameras"].as_f64().unwrap();
+    assert!(share > 0.0 && share < 1.0, "cameras cost nothing? {v}");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3, "{v}");
+    assert!(
+        runs[2]["times"]["stages"]["render_s"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
+    // a user's own setting is kept
+    assert_eq!(run(Some("2"))["llvmpipe_threads"], "2");
+}

@@ -1,5 +1,5 @@
 //! Where a camera frame's time goes: `cargo run --release -p haptic-sim --example
-//! render_profile [FRAMES]`. The paper's scene with a jar-sized cylinder, the three
+//! render_profile [FRAMES] [--fast]`. The paper's scene with a jar-sized cylinder, the three
 //! cameras at 128×128, the arms moving between frames; first MuJoCo's defaults as
 //! mujoco-rs's `MjRenderer` uses them (a new renderer per episode, the model's 640×480
 //! offscreen buffer, 4× multisampling, a 2048² shadow map, skybox, reflections and
@@ -49,10 +49,16 @@ fn advance(twin: &mut Twin, k: usize) {
 }
 
 fn main() -> haptic_sim::Result<()> {
-    let frames: usize = std::env::args()
-        .nth(1)
-        .and_then(|a| a.parse().ok())
-        .unwrap_or(60);
+    // SAFETY: the first statement of `main`: no other thread exists yet.
+    unsafe { haptic_sim::camera::prefer_unthreaded_rasterizer() };
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let fast = args.iter().any(|a| a == "--fast");
+    let frames: usize = args.iter().find_map(|a| a.parse().ok()).unwrap_or(60);
+    let lp = haptic_sim::camera::LLVMPIPE_THREADS_VAR;
+    println!(
+        "{lp}={}",
+        std::env::var(lp).unwrap_or_else(|_| "unset".into())
+    );
     println!("{frames} ticks x 3 cameras at {SIZE}x{SIZE} per variant; ms per frame");
     println!(
         "{:<52} {:>7} {:>7} {:>7} {:>7} {:>9}",
@@ -60,7 +66,7 @@ fn main() -> haptic_sim::Result<()> {
     );
 
     // MuJoCo's defaults through mujoco-rs's renderer (what camera.rs did before)
-    {
+    if !fast {
         let spec = scene(RenderSpec::presentation());
         let mut twin = Twin::new(&spec)?;
         let t0 = Instant::now();
@@ -97,7 +103,7 @@ fn main() -> haptic_sim::Result<()> {
     }
 
     let full = RenderSpec::presentation();
-    let variants: [(&str, RenderSpec, (u32, u32)); 5] = [
+    let variants: [(&str, RenderSpec, (u32, u32)); 6] = [
         (
             "rig: 640x480 buffer, 4x MSAA, shadows 2048",
             full,
@@ -123,12 +129,24 @@ fn main() -> haptic_sim::Result<()> {
             (SIZE, SIZE),
         ),
         (
-            "rig: ... and 16 slices (the default RenderSpec)",
+            "rig: ... and 16 slices for round shapes",
+            RenderSpec {
+                samples: 0,
+                shadows: false,
+                slices: 16,
+                ..full
+            },
+            (SIZE, SIZE),
+        ),
+        (
+            "rig: ... and 1 quad a box face (the default)",
             RenderSpec::default(),
             (SIZE, SIZE),
         ),
     ];
-    for (label, render, buffer) in variants {
+    // `--fast`: only the variants without shadows (the others take ~50 ms a frame)
+    let skip = if fast { 3 } else { 0 };
+    for (label, render, buffer) in variants.into_iter().skip(skip) {
         let spec = scene(render);
         let mut twin = Twin::new(&spec)?;
         // a first rig makes the thread's contexts; the second is what an episode pays

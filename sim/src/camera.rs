@@ -14,7 +14,9 @@
 //!   the next rig of the same model assets: a dataset worker pays for them once, not
 //!   once per episode. A reused context gets the new model's per-model values
 //!   (shadow clip, fog range) before it draws, so images depend only on the model and
-//!   the state, never on which episodes ran on the thread before.
+//!   the state, never on which episodes ran on the thread before;
+//! - llvmpipe's pool of rasterizer threads costs more than it saves at 128×128:
+//!   [`prefer_unthreaded_rasterizer`] (called first thing by `haptic-twin`) turns it off.
 
 use std::cell::RefCell;
 use std::marker::PhantomData;
@@ -50,6 +52,10 @@ pub struct RenderSpec {
     /// Slices of MuJoCo's built-in round shapes (spheres, cylinders, capsules,
     /// ellipsoids); MuJoCo's default is 28. 16 keeps edges smooth at 128 px.
     pub slices: u32,
+    /// Quads along each edge of a box face (MuJoCo's `numquads`, default 4). MuJoCo
+    /// lights per vertex, so more quads only shade a large face's light falloff more
+    /// finely; 1 draws a box as 12 triangles instead of 192.
+    pub quads: u32,
 }
 
 impl Default for RenderSpec {
@@ -59,6 +65,7 @@ impl Default for RenderSpec {
             shadows: false,
             shadow_size: 1024,
             slices: 16,
+            quads: 1,
         }
     }
 }
@@ -72,6 +79,7 @@ impl RenderSpec {
             shadows: true,
             shadow_size: 2048,
             slices: 28,
+            quads: 4,
         }
     }
 
@@ -97,6 +105,12 @@ impl RenderSpec {
             return Err(bad(format!(
                 "key `render.slices`: {} is out of range (allowed: 6..=64)",
                 self.slices
+            )));
+        }
+        if !(1..=16).contains(&self.quads) {
+            return Err(bad(format!(
+                "key `render.quads`: {} is out of range (allowed: 1..=16)",
+                self.quads
             )));
         }
         Ok(())
@@ -252,6 +266,30 @@ impl Gl {
             .make_current(&self.surface)
             .map_err(|e| SimError::Render(format!("making the GL context current: {e}")))
     }
+}
+
+/// The environment variable that sets how many rasterizer threads Mesa's software
+/// device (llvmpipe, what EGL offers where there is no GPU) starts per context.
+pub const LLVMPIPE_THREADS_VAR: &str = "LP_NUM_THREADS";
+
+/// Makes llvmpipe draw in the calling thread (`LP_NUM_THREADS=0`) unless the user set
+/// the variable, and says whether it did. By default llvmpipe hands each frame to a
+/// pool of one thread per core; a 128×128 policy image is too small for that to pay:
+/// generating camera episodes on the 2-core machine ran at 0.45 episodes/s on 2 jobs
+/// with the pool and 0.56 without (0.29 and 0.35 on 1 job), with the same pixels. A
+/// 640×480 presentation frame draws about as fast either way.
+///
+/// # Safety
+///
+/// Writes the process environment, which C code (Mesa, libc) reads unsynchronised:
+/// call it before any other thread starts, e.g. as the first statement of `main`.
+pub unsafe fn prefer_unthreaded_rasterizer() -> bool {
+    if std::env::var_os(LLVMPIPE_THREADS_VAR).is_some() {
+        return false;
+    }
+    // SAFETY: the caller guarantees that no other thread runs yet.
+    unsafe { std::env::set_var(LLVMPIPE_THREADS_VAR, "0") };
+    true
 }
 
 /// Spare MuJoCo contexts a thread keeps (one per distinct scene it rendered lately).

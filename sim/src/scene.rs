@@ -611,7 +611,8 @@ impl SceneSpec {
                         .attr("offsamples", self.render.samples)
                         .attr("shadowsize", self.render.shadow_size)
                         .attr("numslices", self.render.slices)
-                        .attr("numstacks", (self.render.slices / 2).max(4)),
+                        .attr("numstacks", (self.render.slices / 2).max(4))
+                        .attr("numquads", self.render.quads),
                 )
                 .child(
                     Element::new("headlight")
