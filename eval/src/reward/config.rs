@@ -23,8 +23,15 @@ scale_quantile = 0.99
 # Clip normalised taxels to [0, 1] as the paper writes M in [0,1]^{HxW}. Off by default:
 # clipping at the p99 would saturate the peak statistic and silence the peak term.
 clip_to_unit = false
-# A pad (side) is active at a step when its normalised peak taxel p exceeds this.
-active_threshold = 0.05
+# A pad (side) is active at a step when its normalised peak taxel p exceeds this: any
+# taxel that registers makes it active, whatever the contact's area. The twin's taxels
+# turn on at 0.04 N (assets/sensors/tactile_pad.toml), 0.02 of the paper dataset's
+# 1.96 N scale. At 0.05 (0.1 N a taxel) a waffle face held at 5.5 N, spread over 80
+# taxels at 0.06-0.10 N each, flickered in and out of activity from frame to frame: a
+# pad dropped out while held in every clean waffle episode (after 6 or more active
+# frames in 40%; at 0.02 in none), breaking the holding that the slip rule compares
+# across (`generate --paper`, under-grip waffles flagged 70%; at 0.02: 100%, clean 3%).
+active_threshold = 0.02
 # Holding: the gripper is closed and at least this many sides (1 or 2) are active.
 holding_min_sides = 1
 # ... and has been for this many consecutive frames: the paper's h_t is "stable contact
@@ -208,7 +215,7 @@ impl Default for RewardConfig {
             contact_taxel_n: 0.01,
             scale_quantile: 0.99,
             clip_to_unit: false,
-            active_threshold: 0.05,
+            active_threshold: 0.02,
             calibrate_on_success: true,
             calibrate_per_task: true,
             holding_min_sides: 1,

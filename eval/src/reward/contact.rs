@@ -243,7 +243,8 @@ mod tests {
     #[test]
     fn active_and_holding_rules() {
         let cfg = RewardConfig::default();
-        let frame = [uniform(0.04), uniform(0.06)];
+        // either side of the default threshold (0.02)
+        let frame = [uniform(0.015), uniform(0.025)];
         let c = StepContact::new(&frame, true, 1.0, &cfg);
         assert_eq!(c.active, [false, true]);
         assert!(c.holding);

@@ -20,8 +20,9 @@
 //! - *Normalisation*: negative readings count as 0; values above the p99 are **not** clipped
 //!   to 1 by default (`clip_to_unit`), since clipping would cap `p` at the calibration scale
 //!   and silence the peak-pressure term.
-//! - *Active side*: its normalised peak taxel `p` exceeds `active_threshold` (0.05): any one
-//!   taxel in contact makes the pad active, whatever the contact area.
+//! - *Active side*: its normalised peak taxel `p` exceeds `active_threshold` (0.02, the
+//!   twin's taxel turn-on on the paper dataset's scale): any one taxel in contact makes
+//!   the pad active, whatever the contact area.
 //! - *Holding*: `h_t` = gripper closed ∧ at least `holding_min_sides` (1) active sides,
 //!   for `holding_dwell` (1) consecutive frames ("stable contact").
 //! - *Δcop, Δf at t* compare with `t − 1`, only when both `t − 1` and `t` are holding and
