@@ -21,7 +21,7 @@ pub struct GenerateArgs {
     /// Clean expert episodes.
     #[arg(long, default_value_t = 0)]
     pub success: usize,
-    /// Faulty episodes (over-squeeze and under-grip, alternating by seed).
+    /// Faulty episodes (over-squeeze and under-grip taking turns, per task).
     #[arg(long, default_value_t = 0)]
     pub faulty: usize,
     /// The paper's dataset: jar 70 + 20, waffles 70 + 20, egg 100 + 30 (310 episodes).

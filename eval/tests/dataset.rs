@@ -237,6 +237,14 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
         // the tactile-only reward ranks over-squeezes below clean grasps
         let a = t.auroc_r_step_clean_vs_over_squeeze.unwrap();
         assert!(a >= 0.9, "{task}: AUROC of R_step {a}");
+        // the slip flag rarely fires on a clean grasp (at most one of the four)
+        assert!(clean.slip_flag_share <= 0.25, "{task}: {clean:?}");
+    }
+    // ... and fires on the under-grip jars and waffles that slide out (the eggs sag out
+    // too gently for the paper's rule: README, "What the pads see")
+    for task in ["jar", "waffles"] {
+        let under = &touch.tasks[task].kinds["under-grip"];
+        assert!(under.slip_flag_share >= 0.5, "{task}: {under:?}");
     }
     for task in 0..3 {
         let rows: Vec<_> = r.episodes.iter().filter(|e| e.task_index == task).collect();

@@ -91,13 +91,21 @@ impl GenerateSpec {
         let mut plan = vec![];
         for c in &self.scenarios {
             let n = c.success + c.faulty;
+            let mut faults = 0;
             for k in 0..n {
                 // Bresenham-like spread: the faulty episodes are evenly interleaved
                 let faulty = (k + 1) * c.faulty / n.max(1) > k * c.faulty / n.max(1);
                 let plan_index = plan.len();
                 let seed = self.seed.wrapping_add(plan_index as u64);
+                // the task's faulty episodes take turns, over-squeeze first (by seed
+                // parity, every second episode of a half-faulty plan had the same fault)
                 let fault = if faulty {
-                    Fault::Mix.for_seed(seed)
+                    faults += 1;
+                    if faults % 2 == 1 {
+                        Fault::OverSqueeze
+                    } else {
+                        Fault::UnderGrip
+                    }
                 } else {
                     Fault::None
                 };

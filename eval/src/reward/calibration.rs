@@ -314,7 +314,11 @@ mod tests {
             .map(|l| [uniform(l), uniform(2.0)])
             .to_vec();
         let ep = episode(tactile, vec![true; 4]);
-        let cfg = RewardConfig::default();
+        // holding from the first closed frame (the paper's one-frame rule)
+        let cfg = RewardConfig {
+            holding_dwell: 1,
+            ..RewardConfig::default()
+        };
         let cal = Calibration::from_dataset(&[ep], &cfg).unwrap();
         // in-contact readings: 100 × 1, 500 × 2, 100 × 3, 100 × 4 → p99 (h = 791.01) is 4
         assert_eq!(cal.scale, 4.0);

@@ -41,10 +41,13 @@ holding_min_sides = 1
 # 0.88 N, CoP moving 0.13 of the pad in one frame), which is no slip. The loading
 # phase of a human precision grip, first touch to a stable grip force, lasts about
 # 0.1-0.2 s (Johansson & Westling 1984): 6 frames is 0.2 s at the datasets' 30 fps.
-# 1 = the paper's rule read literally (holding from the first closed, touching frame),
-# the default: a light grip that loses the object within 0.2 s of closing (under-grip
-# waffles) then never holds, and 6 frames flagged 0% of those against 70% at 1.
-holding_dwell = 1
+# 1 = the paper's rule read literally (holding from the first closed, touching frame).
+# On `generate --paper` with the activity threshold at the taxels' turn-on: under-grip
+# slip flags jar / waffles / egg 80% / 100% / 27% at 1, 100% / 100% / 27% at 3 and at
+# 6, clean 3% / 3% / 2% at all three (100% / 90% / 33% at 6 on today's plan, whose
+# faulty episodes take turns per task). With a pad flickering in and out of activity,
+# 6 had flagged no under-grip waffle: every flicker restarted the dwell.
+holding_dwell = 6
 # The gripper counts as closed when its command (LeRobot 0..100) is tighter than its
 # measured position by more than this. Negative: slack allowed. A grip of a few newtons
 # leads the fingers by under one unit (the pads' 40 kN/m spring: 0.25 mm = 0.55 units
@@ -219,7 +222,7 @@ impl Default for RewardConfig {
             calibrate_on_success: true,
             calibrate_per_task: true,
             holding_min_sides: 1,
-            holding_dwell: 1,
+            holding_dwell: 6,
             gripper_lead: -1.0,
             eps: 1e-6,
             q_f_min: 0.05,

@@ -236,7 +236,10 @@ mod tests {
             .collect();
         assert_eq!(held, [false, false, true, false, false, false, true, true]);
         // dwell 1 is the one-frame rule
-        let cfg = RewardConfig::default();
+        let cfg = RewardConfig {
+            holding_dwell: 1,
+            ..RewardConfig::default()
+        };
         assert!(episode_contacts(&frames[..1], &[true], 1.0, &cfg).all(|c| c.holding));
     }
 

@@ -24,7 +24,7 @@
 //!   twin's taxel turn-on on the paper dataset's scale): any one taxel in contact makes
 //!   the pad active, whatever the contact area.
 //! - *Holding*: `h_t` = gripper closed ∧ at least `holding_min_sides` (1) active sides,
-//!   for `holding_dwell` (1) consecutive frames ("stable contact").
+//!   for `holding_dwell` (6, 0.2 s) consecutive frames ("stable contact").
 //! - *Δcop, Δf at t* compare with `t − 1`, only when both `t − 1` and `t` are holding and
 //!   only for sides active at both; there is none at `t = 0`, so the first holding step of a
 //!   grasp never slips. Slip needs `h_t = 1`, as in the paper.

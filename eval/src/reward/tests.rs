@@ -228,7 +228,12 @@ fn identical_rewards_give_unit_weights_exactly() {
             ..episode(vec![[uniform(2.0), uniform(2.0)]; 4], vec![true; 4])
         })
         .collect();
-    let out = compute_rewards(&steady, &RewardConfig::default()).unwrap();
+    let one_frame = RewardConfig {
+        holding_dwell: 1,
+        ..RewardConfig::default()
+    };
+    let out = compute_rewards(&steady, &one_frame).unwrap();
+    assert!(out.steps.iter().all(|s| s.holding), "{:?}", out.steps);
     assert!(out.steps.iter().all(|s| s.weight == 1.0), "{:?}", out.steps);
     assert!(out.episodes.iter().all(|e| e.z_epi == 0.0));
 }
