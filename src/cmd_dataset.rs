@@ -468,6 +468,8 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
     let ratio = median(ratios.clone());
     // the cameras' cost: their rate as a share of the same run's no-camera rate
     let camera_share = (rows.len() > 2).then(|| rows[2].1 / rows[1].1);
+    // the software rasterizer's thread setting the camera run drew with
+    let lp_threads = std::env::var(haptic_sim::camera::LLVMPIPE_THREADS_VAR).ok();
     if json {
         let v: Vec<_> = rows
             .iter()
@@ -480,7 +482,7 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
                 "jobs2_over_jobs1": ratio,
                 "round_ratios": ratios,
                 "cameras_over_no_cameras": camera_share,
-                "llvmpipe_threads": std::env::var(haptic_sim::camera::LLVMPIPE_THREADS_VAR).ok(),
+                "llvmpipe_threads": lp_threads,
             }))?
         );
         return Ok(());
@@ -509,10 +511,10 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
             "3 cameras 128x128 / no cameras (2 jobs): {:.1}% of the episode rate",
             100.0 * c
         );
-        let lp = haptic_sim::camera::LLVMPIPE_THREADS_VAR;
         say!(
-            "software rasterizer threads: {lp}={} (0: draw in the worker's own thread)",
-            std::env::var(lp).unwrap_or_else(|_| "unset".into())
+            "software rasterizer threads: {}={} (0: draw in the worker's own thread)",
+            haptic_sim::camera::LLVMPIPE_THREADS_VAR,
+            lp_threads.as_deref().unwrap_or("unset")
         );
     }
     Ok(())

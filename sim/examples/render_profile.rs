@@ -145,8 +145,7 @@ fn main() -> haptic_sim::Result<()> {
         ),
     ];
     // `--fast`: only the variants without shadows (the others take ~50 ms a frame)
-    let skip = if fast { 3 } else { 0 };
-    for (label, render, buffer) in variants.into_iter().skip(skip) {
+    for (label, render, buffer) in variants.into_iter().filter(|v| !(fast && v.1.shadows)) {
         let spec = scene(render);
         let mut twin = Twin::new(&spec)?;
         // a first rig makes the thread's contexts; the second is what an episode pays

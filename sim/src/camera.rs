@@ -273,7 +273,7 @@ impl Gl {
 pub const LLVMPIPE_THREADS_VAR: &str = "LP_NUM_THREADS";
 
 /// Makes llvmpipe draw in the calling thread (`LP_NUM_THREADS=0`) unless the user set
-/// the variable, and says whether it did. By default llvmpipe hands each frame to a
+/// the variable. By default llvmpipe hands each frame to a
 /// pool of one thread per core; a 128×128 policy image is too small for that to pay:
 /// generating camera episodes on the 2-core machine ran at 0.45 episodes/s on 2 jobs
 /// with the pool and 0.56 without (0.29 and 0.35 on 1 job), with the same pixels. A
@@ -283,13 +283,11 @@ pub const LLVMPIPE_THREADS_VAR: &str = "LP_NUM_THREADS";
 ///
 /// Writes the process environment, which C code (Mesa, libc) reads unsynchronised:
 /// call it before any other thread starts, e.g. as the first statement of `main`.
-pub unsafe fn prefer_unthreaded_rasterizer() -> bool {
-    if std::env::var_os(LLVMPIPE_THREADS_VAR).is_some() {
-        return false;
+pub unsafe fn prefer_unthreaded_rasterizer() {
+    if std::env::var_os(LLVMPIPE_THREADS_VAR).is_none() {
+        // SAFETY: the caller guarantees that no other thread runs yet.
+        unsafe { std::env::set_var(LLVMPIPE_THREADS_VAR, "0") };
     }
-    // SAFETY: the caller guarantees that no other thread runs yet.
-    unsafe { std::env::set_var(LLVMPIPE_THREADS_VAR, "0") };
-    true
 }
 
 /// Spare MuJoCo contexts a thread keeps (one per distinct scene it rendered lately).
