@@ -1,11 +1,12 @@
 //! `train` and `distill`: the paper's policies on our datasets (CPU, candle).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use haptic_eval::dataset::Dataset;
+use haptic_eval::evaluate::curve;
 use haptic_eval::training::{self, TrainOptions};
 use haptic_policy::{ObsMode, PolicyKind, StepStats};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -35,6 +36,16 @@ pub struct LoopArgs {
     /// Save every N steps.
     #[arg(long, default_value_t = 500)]
     pub save_every: u64,
+    /// Gaussian noise on the arm joints' state inputs of training samples (std,
+    /// degrees); the target chunks stay the demonstrations'.
+    #[arg(long, default_value_t = training::STATE_NOISE[0])]
+    pub state_noise: f32,
+    /// The same for the grippers' state inputs (std, 0..100 units).
+    #[arg(long, default_value_t = training::STATE_NOISE[1])]
+    pub gripper_noise: f32,
+    /// Also keep the checkpoint of every N-th step, as NAME.stepN.safetensors (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub snapshot_every: u64,
 }
 
 /// `haptic-twin train`.
@@ -78,6 +89,8 @@ fn options(a: &LoopArgs, resume: bool) -> TrainOptions {
         stride: a.stride,
         save_every: a.save_every,
         resume,
+        state_noise: [a.state_noise, a.gripper_noise],
+        snapshot_every: a.snapshot_every,
         ..TrainOptions::default()
     }
 }
@@ -286,5 +299,90 @@ pub fn run_check(a: &CheckArgs) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// `haptic-twin policy curve`.
+#[derive(Args)]
+pub struct CurveArgs {
+    /// Loss curves, `LABEL=NAME.loss.csv` (or a path: its file name is the label).
+    #[arg(long, num_args = 1.., required = true)]
+    pub loss: Vec<String>,
+    /// Closed-loop success against steps, `LABEL=FILE.csv` with columns
+    /// `step,successes,trials` (scripts/learning-curve writes one).
+    #[arg(long, num_args = 1..)]
+    pub success: Vec<String>,
+    /// The PNG to write.
+    #[arg(short, long)]
+    pub out: PathBuf,
+}
+
+/// `LABEL=PATH` or a bare path labelled by its file name.
+fn labelled(spec: &str) -> (String, PathBuf) {
+    match spec.split_once('=') {
+        Some((l, p)) => (l.to_string(), PathBuf::from(p)),
+        None => {
+            let p = PathBuf::from(spec);
+            let l = p
+                .file_name()
+                .map(|n| {
+                    n.to_string_lossy()
+                        .trim_end_matches(".loss.csv")
+                        .to_string()
+                })
+                .unwrap_or_else(|| spec.to_string());
+            (l, p)
+        }
+    }
+}
+
+/// Reads a `step,successes,trials` table into success rates.
+fn read_success_csv(path: &Path, label: &str) -> Result<curve::Series> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut points = vec![];
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = || {
+            anyhow::anyhow!(
+                "{}: line {}: expected step,successes,trials, got `{line}`",
+                path.display(),
+                i + 1
+            )
+        };
+        if f.len() != 3 {
+            return Err(bad());
+        }
+        let step: f64 = f[0].parse().map_err(|_| bad())?;
+        let (k, n): (u32, u32) = (
+            f[1].parse().map_err(|_| bad())?,
+            f[2].parse().map_err(|_| bad())?,
+        );
+        if n == 0 || k > n {
+            return Err(bad());
+        }
+        points.push((step, f64::from(k) / f64::from(n)));
+    }
+    Ok(curve::Series {
+        label: label.into(),
+        points,
+        dotted: false,
+    })
+}
+
+pub fn run_curve(a: &CurveArgs) -> Result<()> {
+    let mut curves = curve::Curves::default();
+    for spec in &a.loss {
+        let (label, path) = labelled(spec);
+        let (train, val) = curve::read_loss_csv(&path, &label)?;
+        curves.loss.push(train);
+        curves.loss.push(val);
+    }
+    for spec in &a.success {
+        let (label, path) = labelled(spec);
+        curves.success.push(read_success_csv(&path, &label)?);
+    }
+    curve::write_png(&curves, &a.out)?;
+    say!("wrote {}", a.out.display());
     Ok(())
 }

@@ -26,6 +26,12 @@ mod cmd_serve;
 mod cmd_train;
 mod scenario_arg;
 
+/// candle allocates a fresh buffer for every tensor op. glibc's malloc gave the large
+/// ones back to the kernel and page-faulted them in again on the next step: 30% of a
+/// training step went to page faults (perf, batch 64). mimalloc keeps them.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "haptic-twin",
@@ -224,6 +230,9 @@ enum PolicyAction {
     /// the RMS error of its chunks against the demonstrations' (degrees; grippers in
     /// 0..100 units).
     Check(cmd_train::CheckArgs),
+    /// Draw learning curves: training and validation loss against steps (from
+    /// `NAME.loss.csv`), and closed-loop success against steps when given.
+    Curve(cmd_train::CurveArgs),
 }
 
 #[derive(Subcommand)]
@@ -395,6 +404,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Policy {
             action: PolicyAction::Check(a),
         } => cmd_train::run_check(&a)?,
+        Command::Policy {
+            action: PolicyAction::Curve(a),
+        } => cmd_train::run_curve(&a)?,
         Command::Eval(a) => return cmd_eval::run(&a),
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
         Command::View(a) => cmd_rerun::view(&a)?,

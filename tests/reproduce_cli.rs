@@ -59,5 +59,76 @@ fn reproduce_tiny_writes_every_report() {
         md.contains("Kendall") && md.contains("w/ TD, async"),
         "{md}"
     );
+    train_snapshots_noise_and_curves(&out);
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// On the tiny dataset: `train --snapshot-every` keeps the checkpoints along the way,
+/// a state noise that is no standard deviation is refused by name, and `policy
+/// curve` draws the loss and success curves (and names a bad success row).
+fn train_snapshots_noise_and_curves(out: &std::path::Path) {
+    let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
+    let ckpt = out.join("snap/b.safetensors");
+    let train = |extra: &[&str]| {
+        bin()
+            .args([
+                "train", "--kind", "baseline", "--steps", "4", "--batch", "4",
+            ])
+            .arg("--dataset")
+            .arg(out.join("dataset"))
+            .arg("--out")
+            .arg(&ckpt)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = train(&["--snapshot-every", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "b.step2.safetensors",
+        "b.step2.json",
+        "b.step4.safetensors",
+        "b.loss.csv",
+    ] {
+        assert!(
+            out.join("snap").join(f).is_file(),
+            "missing snapshot file {f}"
+        );
+    }
+    for bad in [["--state-noise", "-1"], ["--gripper-noise", "NaN"]] {
+        let o = train(&bad);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains("state noise"),
+            "{bad:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let success = out.join("snap/success.csv");
+    std::fs::write(&success, "step,successes,trials\n2,0,2\n4,1,2\n").unwrap();
+    let png = out.join("snap/curve.png");
+    let o = bin()
+        .args(["policy", "curve", "--loss"])
+        .arg(format!("b={}", out.join("snap/b.loss.csv").display()))
+        .arg("--success")
+        .arg(format!("b={}", success.display()))
+        .arg("-o")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    std::fs::write(&success, "step,successes,trials\n2,3,2\n").unwrap();
+    let o = bin()
+        .args(["policy", "curve", "--loss"])
+        .arg(out.join("snap/b.loss.csv"))
+        .arg("--success")
+        .arg(&success)
+        .arg("-o")
+        .arg(&png)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("line 2"), "{err}");
 }

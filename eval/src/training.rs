@@ -3,7 +3,7 @@
 //! chunk, padded past the episode's end), and the reward tables become SA-RWFM's
 //! per-sample scores. Nothing here knows the simulator.
 
-use haptic_policy::observation::{CameraFrame, ENV_STATE_DIM, Observation, TactileMaps};
+use haptic_policy::observation::{ARM_DOF, CameraFrame, ENV_STATE_DIM, Observation, TactileMaps};
 use haptic_policy::{ModelConfig, ObsMode, RewardScores, Sample, SeededRng};
 
 use crate::dataset::encode::{ACTION, ENV_STATE, IMAGES, STATE, TACTILE, decode_png};
@@ -356,7 +356,36 @@ pub struct TrainOptions {
     pub val_every: u64,
     /// Continue from the checkpoint at the output path when it holds a train state.
     pub resume: bool,
+    /// Standard deviations of Gaussian noise added to the joint-state input of every
+    /// training sample, in LeRobot units: `[arm joints (degrees), grippers (0..100)]`;
+    /// 0 for none. The target chunk stays the demonstration's: from a state a little
+    /// off the demonstrated one the policy learns to command the demonstrated path,
+    /// which is what pulls a closed-loop rollout back (see [`STATE_NOISE`]).
+    pub state_noise: [f32; 2],
+    /// Also keep a copy of the checkpoint every this many steps (0: none), at
+    /// [`snapshot_path`]: for success-against-steps curves.
+    pub snapshot_every: u64,
 }
+
+/// Where the snapshot of `out` at `step` goes: `NAME.stepN.safetensors` beside
+/// `NAME.safetensors`, or `stepN/` inside a checkpoint folder.
+pub fn snapshot_path(out: &Path, step: u64) -> PathBuf {
+    if out.extension().is_some_and(|e| e == "safetensors") {
+        let mut n = out.file_stem().unwrap_or_default().to_os_string();
+        n.push(format!(".step{step}.safetensors"));
+        out.with_file_name(n)
+    } else {
+        out.join(format!("step{step}"))
+    }
+}
+
+/// Default `state_noise`, `[2°, 2 units]`. Measured on a 10-episode jar baseline
+/// (1500 steps, no noise; `eval/examples/drift.rs`): in closed loop the right arm's
+/// joints were 1–5° from the demonstration's at the chunk starts before the first
+/// failure, and from such a state the policy held the gripper 2.3 units more open
+/// than any demonstration (72.5 against 70.25), which let the jar slip. The noise
+/// covers the lower half of that drift, so the model sees states like these.
+pub const STATE_NOISE: [f32; 2] = [2.0, 2.0];
 
 impl Default for TrainOptions {
     fn default() -> Self {
@@ -369,6 +398,8 @@ impl Default for TrainOptions {
             save_every: 500,
             val_every: 100,
             resume: false,
+            state_noise: STATE_NOISE,
+            snapshot_every: 0,
         }
     }
 }
@@ -384,7 +415,30 @@ fn batch_of(
     cfg: &haptic_policy::ModelConfig,
     idx: &[(usize, usize)],
 ) -> Result<Batch, DatasetError> {
-    let samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
+    noisy_batch_of(set, cfg, idx, None)
+}
+
+/// [`batch_of`] with `N(0, σ²)` added to every joint-state input, drawn from `rng`;
+/// `σ = [arm joints, grippers]`.
+fn noisy_batch_of(
+    set: &TrainSet,
+    cfg: &haptic_policy::ModelConfig,
+    idx: &[(usize, usize)],
+    noise: Option<([f32; 2], &mut SeededRng)>,
+) -> Result<Batch, DatasetError> {
+    let mut samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
+    if let Some((sigma, rng)) = noise
+        && sigma.iter().any(|&s| s > 0.0)
+    {
+        for s in &mut samples {
+            let mut n = vec![0.0f32; s.obs.joint_state.len()];
+            rng.fill_normal(&mut n, 0.0, 1.0);
+            for (j, (q, e)) in s.obs.joint_state.iter_mut().zip(n).enumerate() {
+                let gripper = j % ARM_DOF == ARM_DOF - 1;
+                *q += e * sigma[usize::from(gripper)];
+            }
+        }
+    }
     Batch::from_samples(&samples, cfg, &Device::Cpu).map_err(perr)
 }
 
@@ -395,6 +449,20 @@ fn validation(val: &[(usize, usize)], n: usize) -> Vec<(usize, usize)> {
     }
     let step = (val.len() / n.max(1)).max(1);
     val.iter().step_by(step).take(n).copied().collect()
+}
+
+/// A state noise that is negative or not a number is a usage error, not a silent 0.
+fn check_options(opts: &TrainOptions) -> Result<(), DatasetError> {
+    if let Some(s) = opts
+        .state_noise
+        .iter()
+        .find(|s| !(**s >= 0.0 && s.is_finite()))
+    {
+        return Err(DatasetError::Invalid(format!(
+            "state noise {s} is not a standard deviation (a finite number >= 0, in degrees or gripper units)"
+        )));
+    }
+    Ok(())
 }
 
 /// The generator of step `step`'s batch: any step's batch is known without replaying
@@ -415,6 +483,7 @@ pub fn train(
     opts: &TrainOptions,
     on_step: &mut dyn FnMut(&StepStats, Option<f32>),
 ) -> Result<Trainer, DatasetError> {
+    check_options(opts)?;
     let teacher = match kind {
         PolicyKind::Baseline => false,
         PolicyKind::Teacher => true,
@@ -488,7 +557,7 @@ pub fn train(
     while trainer.step() < opts.steps {
         let mut rng = step_rng(opts.seed, trainer.step());
         let idx = train_set.draw(&mut rng, opts.batch);
-        let b = batch_of(&set, &cfg, &idx)?;
+        let b = noisy_batch_of(&set, &cfg, &idx, Some((opts.state_noise, &mut rng)))?;
         let stats = if teacher {
             trainer.rwfm_step(&b, &set.scores(&idx)?).map_err(perr)?.0
         } else {
@@ -504,6 +573,11 @@ pub fn train(
         )?;
         if stats.step % opts.save_every.max(1) == 0 || stats.step == opts.steps {
             trainer.save(out).map_err(perr)?;
+        }
+        if opts.snapshot_every > 0 && stats.step % opts.snapshot_every == 0 {
+            trainer
+                .save(&snapshot_path(out, stats.step))
+                .map_err(perr)?;
         }
     }
     if trainer.step() == 0 || resuming && trainer.step() >= opts.steps {
@@ -580,6 +654,7 @@ pub fn distill(
     on_stage: &mut dyn FnMut(&str),
     on_step: &mut dyn FnMut(&StepStats, Option<f32>),
 ) -> Result<(Trainer, DistillReport), DatasetError> {
+    check_options(opts)?;
     let (tm, tp, _) = load_model(teacher_path).map_err(perr)?;
     if tm.config().kind != PolicyKind::Teacher {
         return Err(DatasetError::Invalid(format!(
@@ -696,7 +771,7 @@ pub fn distill(
             .into_iter()
             .map(|(p, _)| p)
             .collect();
-        let b = batch_of(&set, &scfg, &pick(&pos))?;
+        let b = noisy_batch_of(&set, &scfg, &pick(&pos), Some((opts.state_noise, &mut rng)))?;
         let ta = targets
             .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
             .map_err(perr)?;

@@ -74,6 +74,13 @@ def parse_args(argv=None):
         help="layer norm from primitive ops (mean, sub, sqr, mean, sqrt, div) as ours "
         "is written, instead of torch's fused F.layer_norm (same maths)",
     )
+    p.add_argument(
+        "--train-batch",
+        type=int,
+        default=0,
+        help="time optimizer steps (flow-matching loss, backward, AdamW) of the state "
+        "models at this batch instead of inference, as our bench_train example does",
+    )
     args = p.parse_args(argv)
     if args.threads < 1 or args.iters < 1 or args.steps < 1:
         p.error("--threads, --iters and --steps must be at least 1")
@@ -582,6 +589,55 @@ def time_policy(policy: FlowPolicy, obs, iters: int):
     return median, ms[0], sum(ms) / n
 
 
+def time_training(cfg: ModelConfig, b: int, iters: int):
+    """`examples/bench_train.rs`: one optimizer step on a synthetic batch (the cost does
+    not depend on the values): SmolVLA flow times, x_t = t a + (1 - t) x_0, loss the
+    mean squared velocity error, backward, AdamW. Returns the mean ms of forward,
+    backward and the update over `iters` steps after 2 warm-up steps."""
+    model = FlowModel(cfg).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    o = synthetic_observation(cfg)
+    obs = {
+        "state": torch.tensor([o["joint_state"]] * b, dtype=torch.float32),
+        "object_pose": torch.tensor([o["object_pose"]] * b, dtype=torch.float32),
+        "task": torch.zeros(b, dtype=torch.long),
+    }
+    if cfg.uses_tactile:
+        obs["tactile"] = torch.tensor([o["tactile"]] * b, dtype=torch.float32)
+    a = torch.zeros(b, cfg.chunk_values)
+    fwd = bwd = upd = 0.0
+    for i in range(iters + 2):
+        t0 = time.perf_counter()
+        x0 = torch.randn(b, cfg.chunk_values)
+        t = 1.0 - (0.999 * torch.rand(b) ** (2.0 / 3.0) + 0.001)
+        xt = t[:, None] * a + (1.0 - t[:, None]) * x0
+        v = model.velocity(model.velocity.prepare(model.context(obs)), xt, model.time_embedding(t))
+        loss = ((v - (a - x0)) ** 2).mean()
+        t1 = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        t2 = time.perf_counter()
+        opt.step()
+        t3 = time.perf_counter()
+        if i >= 2:
+            fwd += t1 - t0
+            bwd += t2 - t1
+            upd += t3 - t2
+    return 1e3 * fwd / iters, 1e3 * bwd / iters, 1e3 * upd / iters
+
+
+def main_training():
+    for kind in ("Baseline", "Teacher"):
+        cfg = ModelConfig(kind, "State", euler_steps=ARGS.steps)
+        f, bk, u = time_training(cfg, ARGS.train_batch, ARGS.iters)
+        step = f + bk + u
+        print(
+            f"{kind}/State, batch {ARGS.train_batch}: {1e3 / step:.1f} steps/s "
+            f"({step:.1f} ms a step: forward {f:.1f}, backward {bk:.1f}, AdamW {u:.1f})",
+            flush=True,
+        )
+
+
 def main():
     torch.set_num_threads(ARGS.threads)
     try:
@@ -597,6 +653,9 @@ def main():
         f"{', manual layer norm' if ARGS.manual_layer_norm else ''})"
     )
     sys.stdout.flush()
+    if ARGS.train_batch > 0:
+        main_training()
+        return
     with torch.inference_mode():
         for kind in kinds:
             for mode in modes:

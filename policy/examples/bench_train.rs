@@ -2,7 +2,11 @@
 //! observations and chunks: the cost does not depend on the values), with the time of
 //! one step split into forward (loss), backward and the AdamW update.
 //!
-//! `cargo run --release -p haptic-policy --example bench_train [-- STEPS]`
+//! `cargo run --release -p haptic-policy --example bench_train [-- STEPS [BATCH]]`
+//!
+//! Runs on mimalloc, as the `haptic-twin` binary does: candle allocates a buffer for
+//! every tensor op, and glibc's malloc handed the large ones back to the kernel and
+//! page-faulted them in again each step (0.55 against 0.21 s a step at batch 64).
 
 use std::time::Instant;
 
@@ -14,12 +18,17 @@ use haptic_policy::{
     SeededRng,
 };
 
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> Result<()> {
-    let steps: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(20);
-    let b = 64;
+    let arg = |i: usize, default: usize| {
+        std::env::args()
+            .nth(i)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    let (steps, b) = (arg(1, 20), arg(2, 64));
     for kind in [PolicyKind::Baseline, PolicyKind::Teacher] {
         let cfg = ModelConfig::so101(kind, ObsMode::State);
         let (model, params) = FlowModel::init(&cfg, 0)?;

@@ -21,6 +21,7 @@
 //! - The `Mean %` column is the unweighted mean of the task success rates.
 
 pub mod chart;
+pub mod curve;
 pub mod font;
 pub mod report;
 pub mod runner;
