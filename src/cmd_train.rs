@@ -38,10 +38,10 @@ pub struct LoopArgs {
     pub save_every: u64,
     /// Gaussian noise on the arm joints' state inputs of training samples (std,
     /// degrees); the target chunks stay the demonstrations'.
-    #[arg(long, default_value_t = training::STATE_NOISE[0])]
+    #[arg(long, default_value_t = training::STATE_NOISE[0], allow_negative_numbers = true)]
     pub state_noise: f32,
     /// The same for the grippers' state inputs (std, 0..100 units).
-    #[arg(long, default_value_t = training::STATE_NOISE[1])]
+    #[arg(long, default_value_t = training::STATE_NOISE[1], allow_negative_numbers = true)]
     pub gripper_noise: f32,
     /// Also keep the checkpoint of every N-th step, as NAME.stepN.safetensors (0: none).
     #[arg(long, default_value_t = 0)]

@@ -4,7 +4,12 @@
 //!
 //! Prints every 5th tick: the largest right-arm joint gap to the demo's joint state at
 //! the same tick (degrees), the gripper gap (units), the policy's and the demo's pad
-//! forces (N) and the object's height (mm).
+//! forces (N) and the object's height (mm). `ACTION_STEPS` is how many steps of each
+//! chunk run before the next request (default 50); 0 replays the demonstration's own
+//! actions instead and prints the policy's gripper chunk every 25 ticks (open loop,
+//! on the demonstration's states). With `DEMO_GRIP=1` in the environment the gripper
+//! follows the demonstration's command while the policy drives the arms, which tells
+//! a grip failure from an arm one.
 
 use std::path::Path;
 
@@ -15,6 +20,9 @@ use haptic_policy::{FlowPolicy, Policy};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
+    if args.len() < 6 {
+        return Err("usage: drift DATASET EPISODE CHECKPOINT SCENARIO SEED [ACTION_STEPS]".into());
+    }
     let ds = Dataset::open(Path::new(&args[1]))?;
     let index: usize = args[2].parse()?;
     let mut policy = FlowPolicy::from_checkpoint(Path::new(&args[3]), 0)?;

@@ -384,7 +384,10 @@ pub fn snapshot_path(out: &Path, step: u64) -> PathBuf {
 /// joints were 1–5° from the demonstration's at the chunk starts before the first
 /// failure, and from such a state the policy held the gripper 2.3 units more open
 /// than any demonstration (72.5 against 70.25), which let the jar slip. The noise
-/// covers the lower half of that drift, so the model sees states like these.
+/// covers the lower half of that drift, so the model sees states like these. Its
+/// measured effect is small: at 1500 steps on those ten demonstrations 0/10 closed-loop
+/// successes without noise, 1/10 with `[2, 2]`, 2/10 with `[2, 5]` (within the spread
+/// of ten trials); training longer mattered more (policy/README.md).
 pub const STATE_NOISE: [f32; 2] = [2.0, 2.0];
 
 impl Default for TrainOptions {
