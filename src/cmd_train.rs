@@ -1,6 +1,6 @@
 //! `train` and `distill`: the paper's policies on our datasets (CPU, candle).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -336,40 +336,6 @@ fn labelled(spec: &str) -> (String, PathBuf) {
     }
 }
 
-/// Reads a `step,successes,trials` table into success rates.
-fn read_success_csv(path: &Path, label: &str) -> Result<curve::Series> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut points = vec![];
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let bad = || {
-            anyhow::anyhow!(
-                "{}: line {}: expected step,successes,trials, got `{line}`",
-                path.display(),
-                i + 1
-            )
-        };
-        if f.len() != 3 {
-            return Err(bad());
-        }
-        let step: f64 = f[0].parse().map_err(|_| bad())?;
-        let (k, n): (u32, u32) = (
-            f[1].parse().map_err(|_| bad())?,
-            f[2].parse().map_err(|_| bad())?,
-        );
-        if n == 0 || k > n {
-            return Err(bad());
-        }
-        points.push((step, f64::from(k) / f64::from(n)));
-    }
-    Ok(curve::Series {
-        label: label.into(),
-        points,
-        dotted: false,
-    })
-}
-
 pub fn run_curve(a: &CurveArgs) -> Result<()> {
     let mut curves = curve::Curves::default();
     for spec in &a.loss {
@@ -380,7 +346,7 @@ pub fn run_curve(a: &CurveArgs) -> Result<()> {
     }
     for spec in &a.success {
         let (label, path) = labelled(spec);
-        curves.success.push(read_success_csv(&path, &label)?);
+        curves.success.push(curve::read_success_csv(&path, &label)?);
     }
     curve::write_png(&curves, &a.out)?;
     say!("wrote {}", a.out.display());

@@ -9,7 +9,7 @@ use super::font::{Canvas, GLYPH_H, text_width};
 use crate::error::Result;
 
 /// Bar colours, one per model (cycled past eight).
-const PALETTE: [[u8; 3]; 8] = [
+pub(super) const PALETTE: [[u8; 3]; 8] = [
     [76, 114, 176],
     [221, 132, 82],
     [85, 168, 104],
@@ -19,9 +19,9 @@ const PALETTE: [[u8; 3]; 8] = [
     [218, 139, 195],
     [140, 140, 140],
 ];
-const WHITE: [u8; 3] = [255, 255, 255];
-const BLACK: [u8; 3] = [20, 20, 20];
-const GRID: [u8; 3] = [225, 225, 225];
+pub(super) const WHITE: [u8; 3] = [255, 255, 255];
+pub(super) const BLACK: [u8; 3] = [20, 20, 20];
+pub(super) const GRID: [u8; 3] = [225, 225, 225];
 
 /// Layout (px).
 const LEFT: usize = 70;
@@ -130,12 +130,5 @@ pub fn draw(report: &EvalReport) -> Canvas {
 
 /// Draws the chart and writes it as a PNG file (atomically).
 pub fn write_png(report: &EvalReport, path: &Path) -> Result<()> {
-    let c = draw(report);
-    let image = haptic_sim::camera::Image {
-        width: c.width as u32,
-        height: c.height as u32,
-        rgb: c.rgb,
-    };
-    image.save_png(path)?;
-    Ok(())
+    draw(report).save_png(path)
 }

@@ -4,20 +4,9 @@
 
 use std::path::Path;
 
+use super::chart::{BLACK, GRID, PALETTE, WHITE};
 use super::font::{Canvas, GLYPH_H, text_width};
 use crate::error::{EvalError, Result};
-
-const WHITE: [u8; 3] = [255, 255, 255];
-const BLACK: [u8; 3] = [20, 20, 20];
-const GRID: [u8; 3] = [225, 225, 225];
-const PALETTE: [[u8; 3]; 6] = [
-    [76, 114, 176],
-    [221, 132, 82],
-    [85, 168, 104],
-    [196, 78, 82],
-    [129, 114, 179],
-    [147, 120, 96],
-];
 
 /// Layout (px): each panel's plot area and the margins round it.
 const PANEL_W: usize = 420;
@@ -101,6 +90,41 @@ pub fn read_loss_csv(path: &Path, label: &str) -> Result<(Series, Series)> {
             dotted: true,
         },
     ))
+}
+
+/// Reads a `step,successes,trials` table (`scripts/learning-curve` writes one) into
+/// success rates against steps.
+pub fn read_success_csv(path: &Path, label: &str) -> Result<Series> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| EvalError::Invalid(format!("{}: {e}", path.display())))?;
+    let mut points = vec![];
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = || {
+            EvalError::Invalid(format!(
+                "{}: line {}: expected step,successes,trials, got `{line}`",
+                path.display(),
+                i + 1
+            ))
+        };
+        if f.len() != 3 {
+            return Err(bad());
+        }
+        let step: f64 = f[0].parse().map_err(|_| bad())?;
+        let (k, n): (u32, u32) = (
+            f[1].parse().map_err(|_| bad())?,
+            f[2].parse().map_err(|_| bad())?,
+        );
+        if n == 0 || k > n {
+            return Err(bad());
+        }
+        points.push((step, f64::from(k) / f64::from(n)));
+    }
+    Ok(Series {
+        label: label.into(),
+        points,
+        dotted: false,
+    })
 }
 
 /// A line from `(x0, y0)` to `(x1, y1)`, `w` pixels wide.
@@ -266,14 +290,7 @@ pub fn draw(curves: &Curves) -> Result<Canvas> {
 
 /// Draws the figure and writes it as a PNG file (atomically).
 pub fn write_png(curves: &Curves, path: &Path) -> Result<()> {
-    let c = draw(curves)?;
-    haptic_sim::camera::Image {
-        width: c.width as u32,
-        height: c.height as u32,
-        rgb: c.rgb,
-    }
-    .save_png(path)?;
-    Ok(())
+    draw(curves)?.save_png(path)
 }
 
 #[cfg(test)]

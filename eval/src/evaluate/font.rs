@@ -359,6 +359,17 @@ impl Canvas {
         }
     }
 
+    /// Writes the canvas as a PNG file (atomically).
+    pub fn save_png(self, path: &std::path::Path) -> crate::Result<()> {
+        haptic_sim::camera::Image {
+            width: self.width as u32,
+            height: self.height as u32,
+            rgb: self.rgb,
+        }
+        .save_png(path)?;
+        Ok(())
+    }
+
     /// Draws `text` with its top-left corner at `(x, y)`, each font pixel a
     /// `scale × scale` square.
     pub fn text(&mut self, x: usize, y: usize, text: &str, scale: usize, c: [u8; 3]) {

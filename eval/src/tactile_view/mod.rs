@@ -208,14 +208,7 @@ fn disc(c: &mut Canvas, cx: f64, cy: f64, r: f64, colour: [u8; 3]) {
 
 /// Draws and writes the picture as a PNG file (atomically).
 pub fn write_png(pads: &[PadMap; 2], title: &str, full_n: f32, path: &Path) -> crate::Result<()> {
-    let c = draw(pads, title, full_n);
-    haptic_sim::camera::Image {
-        width: c.width as u32,
-        height: c.height as u32,
-        rgb: c.rgb,
-    }
-    .save_png(path)?;
-    Ok(())
+    draw(pads, title, full_n).save_png(path)
 }
 
 #[cfg(test)]
