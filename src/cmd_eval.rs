@@ -35,6 +35,11 @@ pub struct EvalArgs {
     /// sync: steps of each chunk executed before the next request (default: all K).
     #[arg(long)]
     pub action_steps: Option<usize>,
+    /// Checkpoint policies: scale of the sampler's starting noise, x_0 ~ N(0, s²)
+    /// (default: each checkpoint's `noise_scale`; 1 samples as trained, 0 is
+    /// deterministic).
+    #[arg(long)]
+    pub noise_scale: Option<f32>,
     /// Worker threads (default: the machine's cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -84,7 +89,11 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             if s.contains("ws://") || s.contains("wss://") {
                 crate::cmd_serve::remote_spec(s, api_key.as_deref(), a.policy_timeout_ms)
             } else {
-                Ok(PolicySpec::parse(s)?)
+                let spec = PolicySpec::parse(s)?;
+                Ok(match a.noise_scale {
+                    Some(ns) => spec.with_noise_scale(ns)?,
+                    None => spec,
+                })
             }
         })
         .collect::<Result<Vec<_>>>()?;

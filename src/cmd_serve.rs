@@ -36,6 +36,9 @@ pub struct ServeArgs {
     /// Seed of the model's sampling noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Scale of the sampler's starting noise (default: the checkpoint's).
+    #[arg(long)]
+    pub noise_scale: Option<f32>,
 }
 
 /// `haptic-twin serve-bench`.
@@ -147,7 +150,13 @@ fn load(spec: &str, seed: u64) -> Result<(FlowPolicy, Metadata)> {
 
 /// Runs `serve` until Ctrl-C.
 pub fn run(a: &ServeArgs) -> Result<()> {
-    let (policy, meta) = load(&a.policy, a.seed)?;
+    let (mut policy, meta) = load(&a.policy, a.seed)?;
+    if let Some(ns) = a.noise_scale {
+        if !(ns.is_finite() && ns >= 0.0) {
+            bail!("--noise-scale {ns}: must be a finite number >= 0");
+        }
+        policy.set_noise_scale(ns);
+    }
     let api_key = a.api_key_file.as_deref().map(read_key).transpose()?;
     if a.max_frame_mib == 0 {
         bail!("--max-frame-mib must be at least 1");

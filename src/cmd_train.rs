@@ -46,6 +46,14 @@ pub struct LoopArgs {
     /// Also keep the checkpoint of every N-th step, as NAME.stepN.safetensors (0: none).
     #[arg(long, default_value_t = 0)]
     pub snapshot_every: u64,
+    /// Action values a new model predicts relative to the joint state (a − q):
+    /// none, grippers or all.
+    #[arg(long, default_value = "none")]
+    pub relative: String,
+    /// Save the exponential moving average of the weights with this decay as the
+    /// model (e.g. 0.999; 0: the optimizer's weights).
+    #[arg(long, default_value_t = 0.0)]
+    pub ema: f64,
 }
 
 /// `haptic-twin train`.
@@ -80,8 +88,8 @@ pub struct DistillArgs {
     pub common: LoopArgs,
 }
 
-fn options(a: &LoopArgs, resume: bool) -> TrainOptions {
-    TrainOptions {
+fn options(a: &LoopArgs, resume: bool) -> Result<TrainOptions> {
+    Ok(TrainOptions {
         steps: a.steps,
         batch: a.batch,
         seed: a.seed,
@@ -91,8 +99,10 @@ fn options(a: &LoopArgs, resume: bool) -> TrainOptions {
         resume,
         state_noise: [a.state_noise, a.gripper_noise],
         snapshot_every: a.snapshot_every,
+        relative: training::RelativeActions::parse(&a.relative)?,
+        ema_decay: a.ema,
         ..TrainOptions::default()
-    }
+    })
 }
 
 fn open_all(paths: &[PathBuf]) -> Result<Vec<Dataset>> {
@@ -151,7 +161,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &datasets,
         a.baseline.as_deref(),
         &a.common.out,
-        &options(&a.common, a.resume),
+        &options(&a.common, a.resume)?,
         &mut on_step(&pb),
     )
     .with_context(|| format!("training {}", a.common.out.display()))?;
@@ -180,7 +190,7 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         &datasets,
         &a.common.out,
         a.alpha_d,
-        &options(&a.common, false),
+        &options(&a.common, false)?,
         &mut |stage| pb.println(stage),
         &mut on_step(&pb),
     )
@@ -238,6 +248,9 @@ pub struct CheckArgs {
     /// Euler steps per chunk (default: the checkpoint's).
     #[arg(long)]
     pub euler_steps: Option<usize>,
+    /// Scale of the sampler's starting noise (default: the checkpoint's).
+    #[arg(long)]
+    pub noise_scale: Option<f32>,
     #[arg(long)]
     pub json: bool,
 }
@@ -247,6 +260,12 @@ pub fn run_check(a: &CheckArgs) -> Result<()> {
     let datasets = open_all(&a.dataset)?;
     let mut policy = haptic_policy::FlowPolicy::from_checkpoint(&a.policy, a.seed)
         .with_context(|| format!("loading policy {}", a.policy.display()))?;
+    if let Some(ns) = a.noise_scale {
+        if !(ns.is_finite() && ns >= 0.0) {
+            bail!("--noise-scale {ns}: must be a finite number >= 0");
+        }
+        policy.set_noise_scale(ns);
+    }
     let pb = ProgressBar::new(0);
     pb.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} chunks  ETA {eta}")

@@ -290,8 +290,14 @@ impl TrainSet {
     }
 
     /// Mean and std of state and object rows, and min and max of action rows, over all
-    /// frames (for the model's normalisation).
-    pub fn fit_normalization(&self, cfg: &mut ModelConfig) -> Result<(), DatasetError> {
+    /// frames (for the model's normalisation); for the action values `relative`
+    /// picks, also the min and max of `a[t + h] − q[t]` over every chunk the
+    /// sampler can draw (`h < K`, real steps only).
+    pub fn fit_normalization(
+        &self,
+        cfg: &mut ModelConfig,
+        relative: RelativeActions,
+    ) -> Result<(), DatasetError> {
         let err = |e: haptic_policy::PolicyError| DatasetError::Invalid(e.to_string());
         let st: Vec<&[f32]> = self
             .episodes
@@ -319,7 +325,71 @@ impl TrainSet {
         let (m, s) = haptic_policy::config::fit_mean_std(&ob, ENV_STATE_DIM, 0.01).map_err(err)?;
         cfg.norm.object_mean = m;
         cfg.norm.object_std = s;
+        let mask = relative.mask();
+        if mask.iter().any(|&r| r) {
+            let mut lo = [f32::INFINITY; 12];
+            let mut hi = [f32::NEG_INFINITY; 12];
+            for ep in &self.episodes {
+                let n = ep.action.len().min(ep.state.len());
+                for t in 0..n {
+                    for a in &ep.action[t..(t + cfg.chunk_len).min(n)] {
+                        for j in (0..12).filter(|&j| mask[j]) {
+                            let d = a[j] - ep.state[t][j];
+                            lo[j] = lo[j].min(d);
+                            hi[j] = hi[j].max(d);
+                        }
+                    }
+                }
+            }
+            // as for absolute values: a span under 2° (2 gripper units) is widened
+            for j in 0..12 {
+                if !mask[j] {
+                    (lo[j], hi[j]) = (-1.0, 1.0);
+                }
+                let pad = (2.0 - (hi[j] - lo[j])).max(0.0) / 2.0;
+                lo[j] -= pad;
+                hi[j] += pad;
+            }
+            cfg.norm.relative = mask.to_vec();
+            cfg.norm.delta_min = lo.to_vec();
+            cfg.norm.delta_max = hi.to_vec();
+        }
         Ok(())
+    }
+}
+
+/// Which action values a new model predicts relative to the joint state (`a − q`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RelativeActions {
+    /// Every value absolute, as LeRobot's SmolVLA records them.
+    #[default]
+    None,
+    /// The two grippers relative, the arm joints absolute.
+    Grippers,
+    /// Every value relative.
+    All,
+}
+
+impl RelativeActions {
+    /// Parses `none`, `grippers` or `all` (errors list the choices).
+    pub fn parse(s: &str) -> Result<Self, DatasetError> {
+        match s {
+            "none" => Ok(Self::None),
+            "grippers" | "gripper" => Ok(Self::Grippers),
+            "all" => Ok(Self::All),
+            _ => Err(DatasetError::Invalid(format!(
+                "relative actions '{s}': expected none, grippers or all"
+            ))),
+        }
+    }
+
+    /// The flag per action value of the 12-D bimanual layout.
+    pub fn mask(self) -> [bool; 12] {
+        std::array::from_fn(|j| match self {
+            Self::None => false,
+            Self::Grippers => j % ARM_DOF == ARM_DOF - 1,
+            Self::All => true,
+        })
     }
 }
 
@@ -365,6 +435,12 @@ pub struct TrainOptions {
     /// Also keep a copy of the checkpoint every this many steps (0: none), at
     /// [`snapshot_path`]: for success-against-steps curves.
     pub snapshot_every: u64,
+    /// Which action values a new model predicts relative to the state (a resumed
+    /// run, a teacher or a student keeps its checkpoint's choice).
+    pub relative: RelativeActions,
+    /// Decay of the weights' moving average that checkpoints save as the model
+    /// (0 = none); see `haptic_policy::TrainConfig::ema_decay`.
+    pub ema_decay: f64,
 }
 
 /// Where the snapshot of `out` at `step` goes: `NAME.stepN.safetensors` beside
@@ -403,6 +479,8 @@ impl Default for TrainOptions {
             resume: false,
             state_noise: STATE_NOISE,
             snapshot_every: 0,
+            relative: RelativeActions::None,
+            ema_decay: 0.0,
         }
     }
 }
@@ -521,7 +599,7 @@ pub fn train(
                 stride: opts.stride,
             },
         )?;
-        probe.fit_normalization(&mut cfg)?;
+        probe.fit_normalization(&mut cfg, opts.relative)?;
         let params = ParamStore::new(opts.seed);
         let model = FlowModel::new(&cfg, params.var_builder(&Device::Cpu)).map_err(perr)?;
         Trainer::new(model, params, train_config(opts)).map_err(perr)?
@@ -617,6 +695,7 @@ fn log_step(
 fn train_config(opts: &TrainOptions) -> TrainConfig {
     let mut c = TrainConfig {
         seed: opts.seed,
+        ema_decay: opts.ema_decay,
         ..TrainConfig::default()
     };
     let warmup = (opts.steps / 20).min(200);

@@ -23,6 +23,8 @@ pub const CONFIG_FILE: &str = "model.json";
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 /// Anchor reference θ0 (SA-RWFM trainer checkpoints only).
 pub const ANCHOR_FILE: &str = "anchor.safetensors";
+/// The optimizer's weights, when the model file holds their moving average.
+pub const LIVE_FILE: &str = "live.safetensors";
 /// The `format` value this crate writes and reads. Version 2: the velocity network
 /// is a transformer over per-step action tokens and actions are min-max normalised
 /// (`haptic-policy/1` checkpoints, the flattened-chunk MLP, cannot be loaded).
@@ -42,6 +44,10 @@ pub struct TrainState {
     pub optimizer_state: bool,
     /// Whether `anchor.safetensors` was written.
     pub anchor: bool,
+    /// Whether `live.safetensors` was written: the optimizer's weights, when the
+    /// model file holds their moving average.
+    #[serde(default)]
+    pub live_weights: bool,
 }
 
 /// The contents of `model.json`.
@@ -71,6 +77,8 @@ pub struct CheckpointPaths {
     pub optimizer: PathBuf,
     /// SA-RWFM anchor θ0 (safetensors).
     pub anchor: PathBuf,
+    /// The optimizer's weights beside an averaged model (safetensors).
+    pub live: PathBuf,
 }
 
 impl CheckpointPaths {
@@ -87,6 +95,7 @@ impl CheckpointPaths {
                 config: beside(".json"),
                 optimizer: beside(".optimizer.safetensors"),
                 anchor: beside(".anchor.safetensors"),
+                live: beside(".live.safetensors"),
             }
         } else {
             CheckpointPaths {
@@ -94,6 +103,7 @@ impl CheckpointPaths {
                 config: path.join(CONFIG_FILE),
                 optimizer: path.join(OPTIMIZER_FILE),
                 anchor: path.join(ANCHOR_FILE),
+                live: path.join(LIVE_FILE),
             }
         }
     }
@@ -145,12 +155,23 @@ pub fn save_model(
     params: &ParamStore,
     train: Option<TrainState>,
 ) -> Result<()> {
+    save_model_weights(dir, model, params, &params.snapshot()?, train)
+}
+
+/// [`save_model`] with other weights than the store's (same names and shapes), e.g.
+/// their moving average.
+pub fn save_model_weights(
+    dir: &Path,
+    model: &FlowModel,
+    params: &ParamStore,
+    weights: &std::collections::BTreeMap<String, candle_core::Tensor>,
+    train: Option<TrainState>,
+) -> Result<()> {
     let paths = CheckpointPaths::of(dir);
     paths.create_dir()?;
-    let map = params
-        .vars()
-        .into_iter()
-        .map(|(k, v)| (k, v.as_tensor().clone()))
+    let map = weights
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
     save_tensors_atomic(&map, &paths.weights)?;
     let meta = CheckpointMeta {

@@ -72,6 +72,37 @@ pub struct Normalization {
     /// Tactile scale (N): maps are divided by it before the encoder. The paper uses
     /// a dataset-level 99th percentile; the default is the sensor's 9 N saturation.
     pub tactile_scale_n: f32,
+    /// Which action values the model predicts relative to the joint state of the
+    /// chunk's observation (`a − q`, the "delta actions" of π0-style policies), one
+    /// flag per action value; empty = all absolute (checkpoints from before the key).
+    /// Needs the state and the action to share a layout (12 = 12 on SO-101).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub relative: Vec<bool>,
+    /// Smallest `a − q` per action value over the demonstrations' chunks: the
+    /// min-max range of relative values (unused for absolute ones, which keep
+    /// `action_min..action_max`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub delta_min: Vec<f32>,
+    /// Largest `a − q` per action value (> `delta_min`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub delta_max: Vec<f32>,
+}
+
+impl Normalization {
+    /// Whether action value `j` is predicted relative to the state.
+    pub fn is_relative(&self, j: usize) -> bool {
+        self.relative.get(j).copied().unwrap_or(false)
+    }
+
+    /// The range the model's `[-1, 1]` maps onto for action value `j`: the delta
+    /// range for a relative value, the action range for an absolute one.
+    pub fn model_range(&self, j: usize) -> (f32, f32) {
+        if self.is_relative(j) {
+            (self.delta_min[j], self.delta_max[j])
+        } else {
+            (self.action_min[j], self.action_max[j])
+        }
+    }
 }
 
 impl Normalization {
@@ -99,6 +130,9 @@ impl Normalization {
             object_mean: vec![0.0; object_dim],
             object_std: vec![1.0; object_dim],
             tactile_scale_n: 9.0,
+            relative: vec![],
+            delta_min: vec![],
+            delta_max: vec![],
         }
     }
 
@@ -112,6 +146,9 @@ impl Normalization {
             object_mean: vec![0.0; object_dim],
             object_std: vec![1.0; object_dim],
             tactile_scale_n: 1.0,
+            relative: vec![],
+            delta_min: vec![],
+            delta_max: vec![],
         }
     }
 }
@@ -178,6 +215,23 @@ pub fn fit_min_max(rows: &[&[f32]], dim: usize, min_span: f32) -> Result<(Vec<f3
     Ok((lo, hi))
 }
 
+fn unit_noise_scale() -> f32 {
+    1.0
+}
+
+/// The sampling noise scale of new models, see [`ModelConfig::noise_scale`].
+///
+/// Chosen on validation seeds, never the reported ones (policy/README.md): closed-loop
+/// successes at scales 0 / 0.25 / 0.5 / 1 for the paper-scale baseline (seeds
+/// 2000-2019, 60 trials) 23 / 18 / 16 / 8, its SA-RWFM teacher 13 / 15 / 13 / 8, and
+/// two ten-demo jar baselines (5000 and 6000 steps, unseen seeds 100-129, 30 trials)
+/// 27 / 25 / 22 / 9 and 11 / 16 / 17 / 11. Summed, 0 and 0.25 tie (74) and both
+/// double 1 (36); 0.25 has the better worst case and keeps sampling stochastic. Why:
+/// the tasks tolerate about one gripper unit (≈4 N of grip), while the spread of
+/// chunks sampled at scale 1 from these briefly trained models is several units, so
+/// samples nearer the mode fail less.
+pub const NOISE_SCALE: f32 = 0.25;
+
 /// The flow-matching policy's architecture and input conventions.
 ///
 /// Sizes: the state projection is `W ∈ R^{proj_dim × (arm_dof [+ tactile_dim])}`
@@ -235,6 +289,12 @@ pub struct ModelConfig {
     pub time_dim: usize,
     /// Euler steps per sampled chunk (10).
     pub euler_steps: usize,
+    /// Standard deviation of the starting noise when sampling a chunk, `x_0 ~
+    /// N(0, s²I)`: 1 draws from the distribution the model was trained on; below 1
+    /// samples nearer its mode (the "temperature" of diffusion and flow policies).
+    /// Checkpoints without the key sample at 1. Training always uses 1.
+    #[serde(default = "unit_noise_scale")]
+    pub noise_scale: f32,
     /// Input and output normalisation.
     pub norm: Normalization,
 }
@@ -279,6 +339,7 @@ impl ModelConfig {
             mlp_ratio: 2,
             time_dim: 64,
             euler_steps: 10,
+            noise_scale: NOISE_SCALE,
             norm: Normalization::so101(ARMS * ARM_DOF, ARMS * ARM_DOF, object_dim),
         }
     }
@@ -397,6 +458,12 @@ impl ModelConfig {
                 }
             }
         }
+        if !(self.noise_scale.is_finite() && self.noise_scale >= 0.0) {
+            return Err(PolicyError::bad_config(
+                "model.noise_scale",
+                format!("{}: must be a finite number >= 0", self.noise_scale),
+            ));
+        }
         let n = &self.norm;
         let lens = [
             (
@@ -442,6 +509,45 @@ impl ModelConfig {
                 "model.norm.action_max",
                 "every action_max must be finite and above its action_min",
             ));
+        }
+        if !n.relative.is_empty() {
+            if n.relative.len() != self.action_dim {
+                return Err(PolicyError::bad_config(
+                    "model.norm.relative",
+                    format!("{} values, expected {}", n.relative.len(), self.action_dim),
+                ));
+            }
+            if n.relative.iter().any(|&r| r) && self.state_dim() != self.action_dim {
+                return Err(PolicyError::bad_config(
+                    "model.norm.relative",
+                    format!(
+                        "relative actions need the state's layout, but state_dim = {} and action_dim = {}",
+                        self.state_dim(),
+                        self.action_dim
+                    ),
+                ));
+            }
+            for (key, v) in [
+                ("model.norm.delta_min", &n.delta_min),
+                ("model.norm.delta_max", &n.delta_max),
+            ] {
+                if v.len() != self.action_dim {
+                    return Err(PolicyError::bad_config(
+                        key,
+                        format!("{} values, expected {}", v.len(), self.action_dim),
+                    ));
+                }
+            }
+            if n.delta_min
+                .iter()
+                .zip(&n.delta_max)
+                .any(|(lo, hi)| !lo.is_finite() || !hi.is_finite() || !(hi > lo))
+            {
+                return Err(PolicyError::bad_config(
+                    "model.norm.delta_max",
+                    "every delta_max must be finite and above its delta_min",
+                ));
+            }
         }
         if !(n.tactile_scale_n > 0.0) || !n.tactile_scale_n.is_finite() {
             return Err(PolicyError::bad_config(

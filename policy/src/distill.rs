@@ -53,7 +53,8 @@ pub fn blend_targets(demo: &Tensor, teacher: &Tensor, alpha_d: f64) -> Result<Te
 }
 
 /// Stage 1: teacher chunks `[B, K, A]` (raw units) for a batch of observations,
-/// `euler_steps` Euler steps from noise drawn with `rng` (Eq. `teacher_pred`).
+/// `euler_steps` Euler steps from noise drawn with `rng` and scaled by the teacher's
+/// `noise_scale`, as it samples when it acts (Eq. `teacher_pred`).
 pub fn teacher_targets(
     teacher: &FlowModel,
     obs: &ObsTensors,
@@ -67,11 +68,11 @@ pub fn teacher_targets(
     }
     let cfg = teacher.config();
     let b = obs.len();
-    let noise = Tensor::from_vec(
-        rng.normal_vec(b * cfg.chunk_values()),
-        (b, cfg.chunk_values()),
-        teacher.device(),
-    )?;
+    let mut x0 = rng.normal_vec(b * cfg.chunk_values());
+    if cfg.noise_scale != 1.0 {
+        x0.iter_mut().for_each(|v| *v *= cfg.noise_scale);
+    }
+    let noise = Tensor::from_vec(x0, (b, cfg.chunk_values()), teacher.device())?;
     // constants for the student: without `detach` every Stage 3 step would
     // back-propagate through the teacher's whole sampling graph
     Ok(teacher.sample(obs, &noise, cfg.euler_steps)?.detach())

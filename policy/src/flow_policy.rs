@@ -27,6 +27,8 @@ pub struct FlowPolicy {
     seed: u64,
     rng: SeededRng,
     euler_steps: usize,
+    /// Standard deviation of the starting noise `x_0` (1 = the training prior).
+    noise_scale: f32,
     /// Joint state at the episode's first `act`, for the held (masked) values.
     held: Option<Vec<f32>>,
 }
@@ -35,12 +37,14 @@ impl FlowPolicy {
     /// A policy around a model (the store keeps its weights alive).
     pub fn new(model: FlowModel, params: ParamStore, seed: u64) -> Self {
         let euler_steps = model.config().euler_steps;
+        let noise_scale = model.config().noise_scale;
         Self {
             model,
             _params: params,
             seed,
             rng: SeededRng::new(seed),
             euler_steps,
+            noise_scale,
             held: None,
         }
     }
@@ -59,6 +63,13 @@ impl FlowPolicy {
     /// Sets the Euler steps per chunk (default: the config's, 10).
     pub fn set_euler_steps(&mut self, steps: usize) {
         self.euler_steps = steps.max(1);
+    }
+
+    /// Scales the starting noise `x_0 ~ N(0, s²I)` of every chunk (default: the
+    /// config's `noise_scale`; 0 starts every chunk at the prior's mean, which makes
+    /// sampling deterministic).
+    pub fn set_noise_scale(&mut self, s: f32) {
+        self.noise_scale = s.max(0.0);
     }
 
     /// Sets the noise seed (takes effect now and at every reset).
@@ -83,7 +94,11 @@ impl Policy for FlowPolicy {
         let cfg = self.model.config();
         let t = ObsTensors::from_observations(&[obs], cfg, self.model.device())?;
         let n = cfg.chunk_values();
-        let noise = Tensor::from_vec(self.rng.normal_vec(n), (1, n), self.model.device())?;
+        let mut x0 = self.rng.normal_vec(n);
+        if self.noise_scale != 1.0 {
+            x0.iter_mut().for_each(|v| *v *= self.noise_scale);
+        }
+        let noise = Tensor::from_vec(x0, (1, n), self.model.device())?;
         let chunk = self.model.sample(&t, &noise, self.euler_steps)?;
         let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
         let mask = &cfg.tasks[obs.task_index].dof_mask;

@@ -52,6 +52,13 @@ pub struct TrainConfig {
     pub rwfm: RwfmConfig,
     /// Flow-time distribution.
     pub time_sampling: TimeSampling,
+    /// Decay of the exponential moving average of the weights that checkpoints
+    /// save as the model (0 = none: the optimizer's weights). With `d > 0` the
+    /// average follows `θ̄ ← d_k θ̄ + (1 − d_k) θ` after every step, `d_k = min(d,
+    /// (1 + k) / (10 + k))` (the usual warm-up, so early steps are not averaged
+    /// with the random initialisation), as Diffusion Policy's and LeRobot's EMA.
+    #[serde(default)]
+    pub ema_decay: f64,
 }
 
 /// What one step did (one CSV row of [`crate::LossCsv`]).
@@ -90,13 +97,24 @@ pub struct Trainer {
     rng: SeededRng,
     cfg: TrainConfig,
     anchor: Option<(Anchor, BTreeMap<String, Tensor>)>,
+    /// The weights' moving average (when `cfg.ema_decay > 0`), by name.
+    ema: Option<BTreeMap<String, Tensor>>,
 }
 
 impl Trainer {
     /// A trainer at step 0.
     pub fn new(model: FlowModel, params: ParamStore, cfg: TrainConfig) -> Result<Self> {
         cfg.rwfm.validate()?;
+        if !(0.0..1.0).contains(&cfg.ema_decay) {
+            return Err(PolicyError::bad_config(
+                "train.ema_decay",
+                format!("{} is not in [0, 1)", cfg.ema_decay),
+            ));
+        }
         let opt = AdamW::new(&params, cfg.optimizer.clone())?;
+        let ema = (cfg.ema_decay > 0.0)
+            .then(|| params.snapshot())
+            .transpose()?;
         Ok(Self {
             rng: SeededRng::new(cfg.seed),
             model,
@@ -104,7 +122,31 @@ impl Trainer {
             opt,
             cfg,
             anchor: None,
+            ema,
         })
+    }
+
+    /// One update of the moving average after optimizer step `k` (1-based).
+    fn update_ema(&mut self, k: u64) -> Result<()> {
+        let Some(ema) = &mut self.ema else {
+            return Ok(());
+        };
+        let d = self.cfg.ema_decay.min((1.0 + k as f64) / (10.0 + k as f64));
+        for (name, var) in self.params.vars() {
+            if let Some(avg) = ema.get_mut(&name) {
+                *avg = ((&*avg * d)? + (var.as_tensor() * (1.0 - d))?)?.detach();
+            }
+        }
+        Ok(())
+    }
+
+    /// The weights a checkpoint saves as the model: the moving average when one
+    /// is kept, else the optimizer's.
+    pub fn model_weights(&self) -> Result<BTreeMap<String, Tensor>> {
+        match &self.ema {
+            Some(ema) => Ok(ema.clone()),
+            None => self.params.snapshot(),
+        }
     }
 
     /// Sets (or clears) the anchor reference θ0: name → tensor, e.g. the baseline's
@@ -198,6 +240,7 @@ impl Trainer {
         };
         let grads = total.backward()?;
         let info = self.opt.step(&grads)?;
+        self.update_ema(self.opt.step_count())?;
         self.rng = rng;
         let scalar = |t: &Tensor| -> Result<f32> { Ok(t.to_scalar::<f32>()?) };
         Ok(StepStats {
@@ -255,13 +298,18 @@ impl Trainer {
         Ok(per.mean_all()?.to_scalar::<f32>()?)
     }
 
-    /// Saves a resumable checkpoint into `dir`: weights, config and train state
-    /// (`model.json`: step count, generator state, settings), optimizer moments and
-    /// the anchor reference.
+    /// Saves a resumable checkpoint into `dir`: weights (the moving average, when
+    /// kept; the optimizer's own then go to `live.safetensors`), config and train
+    /// state (`model.json`: step count, generator state, settings), optimizer
+    /// moments and the anchor reference.
     pub fn save(&self, dir: &Path) -> Result<()> {
         let paths = CheckpointPaths::of(dir);
         paths.create_dir()?;
         self.opt.save_state(&paths.optimizer)?;
+        if self.ema.is_some() {
+            let live: HashMap<String, Tensor> = self.params.snapshot()?.into_iter().collect();
+            checkpoint::save_tensors_atomic(&live, &paths.live)?;
+        }
         if let Some((_, reference)) = &self.anchor {
             let map: HashMap<String, Tensor> = reference
                 .iter()
@@ -275,8 +323,15 @@ impl Trainer {
             config: self.cfg.clone(),
             optimizer_state: true,
             anchor: self.anchor.is_some(),
+            live_weights: self.ema.is_some(),
         };
-        checkpoint::save_model(dir, &self.model, &self.params, Some(state))
+        checkpoint::save_model_weights(
+            dir,
+            &self.model,
+            &self.params,
+            &self.model_weights()?,
+            Some(state),
+        )
     }
 
     /// Resumes from a checkpoint saved by [`Trainer::save`]: same weights, optimizer
@@ -289,6 +344,12 @@ impl Trainer {
         let cfg = state.as_ref().map(|s| s.config.clone()).unwrap_or_default();
         let mut trainer = Self::new(model, params, cfg)?;
         if let Some(s) = state {
+            if s.live_weights {
+                // the model file holds the average (Self::new just copied it); the
+                // optimizer continues from its own weights
+                let path = CheckpointPaths::of(dir).live;
+                trainer.params.load(&path)?;
+            }
             if s.optimizer_state {
                 trainer
                     .opt

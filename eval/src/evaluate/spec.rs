@@ -29,6 +29,8 @@ pub struct PolicyMaker {
     /// round trips, and a [`haptic_policy::PolicyError::Remote`] from it ends
     /// only that trial (`policy_error`).
     pub remote: bool,
+    /// The checkpoint a [`PolicyMaker::checkpoint`] loads (`None` for other makers).
+    checkpoint: Option<PathBuf>,
     make: Arc<MakePolicy>,
 }
 
@@ -38,6 +40,7 @@ impl PolicyMaker {
         Self {
             tasks,
             remote: false,
+            checkpoint: None,
             make,
         }
     }
@@ -51,19 +54,34 @@ impl PolicyMaker {
     /// A [`FlowPolicy`] from a checkpoint folder. The folder's `model.json` is read
     /// now, so a bad checkpoint fails before any trial runs.
     pub fn checkpoint(dir: &Path) -> Result<Self> {
+        Self::checkpoint_sampled(dir, None)
+    }
+
+    /// [`PolicyMaker::checkpoint`] with the sampler's starting-noise scale set
+    /// (`None`: the checkpoint's `noise_scale`).
+    pub fn checkpoint_sampled(dir: &Path, noise_scale: Option<f32>) -> Result<Self> {
         let meta = haptic_policy::checkpoint::read_meta(dir)
             .map_err(|e| EvalError::Invalid(format!("policy checkpoint {}: {e}", dir.display())))?;
+        if let Some(s) = noise_scale.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+            return Err(EvalError::Invalid(format!(
+                "noise scale {s}: must be a finite number >= 0"
+            )));
+        }
         let tasks = meta.model.tasks.iter().map(|t| t.name.clone()).collect();
-        let dir = dir.to_path_buf();
+        let path = dir.to_path_buf();
         let make = move |seed: u64| -> Result<Box<dyn Policy>> {
-            let p = FlowPolicy::from_checkpoint(&dir, seed).map_err(|e| {
-                EvalError::Invalid(format!("policy checkpoint {}: {e}", dir.display()))
+            let mut p = FlowPolicy::from_checkpoint(&path, seed).map_err(|e| {
+                EvalError::Invalid(format!("policy checkpoint {}: {e}", path.display()))
             })?;
+            if let Some(s) = noise_scale {
+                p.set_noise_scale(s);
+            }
             Ok(Box::new(p))
         };
         Ok(Self {
             tasks: Some(tasks),
             remote: false,
+            checkpoint: Some(dir.to_path_buf()),
             make: Arc::new(make),
         })
     }
@@ -159,6 +177,21 @@ impl PolicySpec {
             label,
             driver: Driver::Policy(PolicyMaker::checkpoint(&dir)?),
         })
+    }
+
+    /// The same spec with a checkpoint policy's starting-noise scale set (see
+    /// `haptic_policy::ModelConfig::noise_scale`); other policies are unchanged.
+    pub fn with_noise_scale(self, noise_scale: f32) -> Result<Self> {
+        match &self.driver {
+            Driver::Policy(PolicyMaker {
+                checkpoint: Some(dir),
+                ..
+            }) => Ok(Self {
+                driver: Driver::Policy(PolicyMaker::checkpoint_sampled(dir, Some(noise_scale))?),
+                label: self.label,
+            }),
+            _ => Ok(self),
+        }
     }
 
     /// A policy built by a function, under `label`.

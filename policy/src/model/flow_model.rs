@@ -69,6 +69,13 @@ pub struct FlowModel {
     velocity: VelocityNet,
     state_norm: Affine,
     action_norm: Affine,
+    /// `[1, A]` 0/1: the action values predicted relative to the state (`None`: all
+    /// absolute).
+    relative: Option<Tensor>,
+    /// `[1, A]` each: the demonstrations' action range, which bounds every sampled
+    /// command (relative values may otherwise leave it by the state's offset).
+    action_lo: Tensor,
+    action_hi: Tensor,
     object_norm: Affine,
     device: Device,
 }
@@ -108,14 +115,22 @@ impl FlowModel {
             velocity: VelocityNet::new(cfg, vb.pp("velocity"))?,
             state_norm: Affine::new(&n.state_mean, &n.state_std, &device)?,
             action_norm: {
-                let (mid, half): (Vec<f32>, Vec<f32>) = n
-                    .action_min
-                    .iter()
-                    .zip(&n.action_max)
-                    .map(|(lo, hi)| ((lo + hi) / 2.0, (hi - lo) / 2.0))
+                let (mid, half): (Vec<f32>, Vec<f32>) = (0..cfg.action_dim)
+                    .map(|j| {
+                        let (lo, hi) = n.model_range(j);
+                        ((lo + hi) / 2.0, (hi - lo) / 2.0)
+                    })
                     .unzip();
                 Affine::new(&mid, &half, &device)?
             },
+            relative: if n.relative.iter().any(|&r| r) {
+                let m: Vec<f32> = n.relative.iter().map(|&r| f32::from(u8::from(r))).collect();
+                Some(Tensor::from_slice(&m, (1, m.len()), &device)?)
+            } else {
+                None
+            },
+            action_lo: Tensor::from_slice(&n.action_min, (1, cfg.action_dim), &device)?,
+            action_hi: Tensor::from_slice(&n.action_max, (1, cfg.action_dim), &device)?,
             object_norm: Affine::new(&n.object_mean, &n.object_std, &device)?,
             cfg: cfg.clone(),
             device,
@@ -148,15 +163,34 @@ impl FlowModel {
         }
     }
 
-    /// Actions `[…, action_dim]` in raw units → normalised (`[action_min,
-    /// action_max]` → `[-1, 1]`).
-    pub fn normalize_actions(&self, a: &Tensor) -> Result<Tensor> {
-        Ok(self.action_norm.normalize(a)?)
+    /// The state `[B, A]` times the relative mask, shaped `[B, 1, A]` to broadcast
+    /// over a chunk's steps; `None` when every action value is absolute.
+    fn relative_offset(&self, state: &Tensor) -> Result<Option<Tensor>> {
+        match &self.relative {
+            Some(m) => Ok(Some(state.broadcast_mul(m)?.unsqueeze(1)?)),
+            None => Ok(None),
+        }
     }
 
-    /// Normalised actions → raw units (degrees, gripper 0..100).
-    pub fn denormalize_actions(&self, a: &Tensor) -> Result<Tensor> {
-        Ok(self.action_norm.denormalize(a)?)
+    /// Action chunks `[B, K, action_dim]` in raw units → the model's space, given the
+    /// joint state `[B, state_dim]` they start from: relative values become `a − q`,
+    /// then each value's range maps onto `[-1, 1]`.
+    pub fn normalize_actions(&self, a: &Tensor, state: &Tensor) -> Result<Tensor> {
+        let a = match self.relative_offset(state)? {
+            Some(q) => a.broadcast_sub(&q)?,
+            None => a.clone(),
+        };
+        Ok(self.action_norm.normalize(&a)?)
+    }
+
+    /// The model's chunks `[B, K, action_dim]` → raw units (degrees, gripper 0..100),
+    /// relative values added back to the state `[B, state_dim]`.
+    pub fn denormalize_actions(&self, a: &Tensor, state: &Tensor) -> Result<Tensor> {
+        let a = self.action_norm.denormalize(a)?;
+        Ok(match self.relative_offset(state)? {
+            Some(q) => a.broadcast_add(&q)?,
+            None => a,
+        })
     }
 
     /// The tactile embedding `f` `[B, tactile_dim]` of maps `[B, 2, 10, 10]` (N), or
@@ -232,7 +266,7 @@ impl FlowModel {
             ));
         }
         let target = self
-            .normalize_actions(&batch.actions)?
+            .normalize_actions(&batch.actions, &batch.obs.state)?
             .reshape((b, k * a))?;
         let tt = Tensor::from_slice(t, (b, 1), &self.device)?;
         let one_minus = tt.affine(-1.0, 1.0)?;
@@ -245,8 +279,9 @@ impl FlowModel {
 
     /// Samples chunks `[B, K, A]` in raw units from noise `x_0` `[B, K·A]` with
     /// `steps` Euler steps of `dt = 1/steps` (`t = 0, dt, …, 1 − dt`). The result is
-    /// clamped to `[-1, 1]` in normalised space, i.e. to the demonstrations'
-    /// `[action_min, action_max]`, so no out-of-range command can come out.
+    /// clamped to `[-1, 1]` in normalised space, and then (for relative values, once
+    /// the state is added back) to the demonstrations' `[action_min, action_max]`,
+    /// so no out-of-range command can come out.
     pub fn sample(&self, obs: &ObsTensors, noise: &Tensor, steps: usize) -> Result<Tensor> {
         if steps == 0 {
             return Err(PolicyError::bad_input("steps", "at least one Euler step"));
@@ -269,6 +304,13 @@ impl FlowModel {
             let v = self.velocity(&ctx, &x, &t)?;
             x = (x + (v * dt)?)?.detach();
         }
-        self.denormalize_actions(&x.clamp(-1.0f32, 1.0f32)?.reshape((b, k, a))?)
+        let raw =
+            self.denormalize_actions(&x.clamp(-1.0f32, 1.0f32)?.reshape((b, k, a))?, &obs.state)?;
+        if self.relative.is_none() {
+            return Ok(raw);
+        }
+        Ok(raw
+            .broadcast_maximum(&self.action_lo.unsqueeze(1)?)?
+            .broadcast_minimum(&self.action_hi.unsqueeze(1)?)?)
     }
 }

@@ -9,3 +9,4 @@ mod distill;
 mod flow_learns;
 mod flow_policy;
 mod overfit;
+mod recipe;
