@@ -54,6 +54,9 @@ pub struct LoopArgs {
     /// model (e.g. 0.999; 0: the optimizer's weights).
     #[arg(long, default_value_t = 0.0)]
     pub ema: f64,
+    /// Weight of the grippers' terms in the flow-matching loss (the arm joints' are 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub gripper_weight: f64,
 }
 
 /// `haptic-twin train`.
@@ -101,6 +104,7 @@ fn options(a: &LoopArgs, resume: bool) -> Result<TrainOptions> {
         snapshot_every: a.snapshot_every,
         relative: training::RelativeActions::parse(&a.relative)?,
         ema_decay: a.ema,
+        gripper_loss_weight: a.gripper_weight,
         ..TrainOptions::default()
     })
 }

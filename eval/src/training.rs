@@ -441,6 +441,8 @@ pub struct TrainOptions {
     /// Decay of the weights' moving average that checkpoints save as the model
     /// (0 = none); see `haptic_policy::TrainConfig::ema_decay`.
     pub ema_decay: f64,
+    /// Weight of the grippers' terms in the flow-matching loss (1 = unweighted).
+    pub gripper_loss_weight: f64,
 }
 
 /// Where the snapshot of `out` at `step` goes: `NAME.stepN.safetensors` beside
@@ -481,6 +483,7 @@ impl Default for TrainOptions {
             snapshot_every: 0,
             relative: RelativeActions::None,
             ema_decay: 0.0,
+            gripper_loss_weight: 1.0,
         }
     }
 }
@@ -696,6 +699,7 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
     let mut c = TrainConfig {
         seed: opts.seed,
         ema_decay: opts.ema_decay,
+        gripper_loss_weight: opts.gripper_loss_weight,
         ..TrainConfig::default()
     };
     let warmup = (opts.steps / 20).min(200);

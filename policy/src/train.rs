@@ -41,7 +41,7 @@ use crate::sarwfm::{
 };
 
 /// Training settings, saved in checkpoints.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
     /// Seed of the noise and flow-time generator (0).
@@ -59,6 +59,28 @@ pub struct TrainConfig {
     /// with the random initialisation), as Diffusion Policy's and LeRobot's EMA.
     #[serde(default)]
     pub ema_decay: f64,
+    /// Weight of the grippers' terms `ℓ_{i,h,j}` in the flow-matching loss, the arm
+    /// joints' being 1 (1 = the paper's unweighted loss). The optimum of the
+    /// regression is the same; the weight only moves the network's capacity.
+    #[serde(default = "unit_weight")]
+    pub gripper_loss_weight: f64,
+}
+
+fn unit_weight() -> f64 {
+    1.0
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            optimizer: AdamWConfig::default(),
+            rwfm: RwfmConfig::default(),
+            time_sampling: TimeSampling::default(),
+            ema_decay: 0.0,
+            gripper_loss_weight: 1.0,
+        }
+    }
 }
 
 /// What one step did (one CSV row of [`crate::LossCsv`]).
@@ -105,6 +127,12 @@ impl Trainer {
     /// A trainer at step 0.
     pub fn new(model: FlowModel, params: ParamStore, cfg: TrainConfig) -> Result<Self> {
         cfg.rwfm.validate()?;
+        if !(cfg.gripper_loss_weight.is_finite() && cfg.gripper_loss_weight > 0.0) {
+            return Err(PolicyError::bad_config(
+                "train.gripper_loss_weight",
+                format!("{} is not a positive number", cfg.gripper_loss_weight),
+            ));
+        }
         if !(0.0..1.0).contains(&cfg.ema_decay) {
             return Err(PolicyError::bad_config(
                 "train.ema_decay",
@@ -194,7 +222,20 @@ impl Trainer {
             self.cfg.time_sampling,
             self.model.device(),
         )?;
-        let ell = self.model.fm_loss_elements(batch, &draw.noise, &draw.t)?;
+        let mut ell = self.model.fm_loss_elements(batch, &draw.noise, &draw.t)?;
+        if self.cfg.gripper_loss_weight != 1.0 {
+            let w: Vec<f32> = (0..cfg.action_dim)
+                .map(|j| {
+                    if j % cfg.arm_dof == cfg.arm_dof - 1 {
+                        self.cfg.gripper_loss_weight as f32
+                    } else {
+                        1.0
+                    }
+                })
+                .collect();
+            let w = Tensor::from_slice(&w, (1, 1, cfg.action_dim), self.model.device())?;
+            ell = ell.broadcast_mul(&w)?;
+        }
         masked_per_sample_loss(
             &ell,
             &batch.dof_mask,

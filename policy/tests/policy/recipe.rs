@@ -210,3 +210,36 @@ fn noise_scale_0_samples_one_chunk_for_every_seed_and_1_does_not() {
     let msg = FlowModel::init(&cfg, 0).unwrap_err().to_string();
     assert!(msg.contains("model.noise_scale"), "{msg}");
 }
+
+#[test]
+fn the_gripper_weight_scales_only_the_grippers_terms() {
+    let cfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let batch = random_batch(&cfg, 6, 9);
+    let loss = |w: f64| {
+        let (m, p) = FlowModel::init(&cfg, 3).unwrap();
+        let tc = TrainConfig {
+            gripper_loss_weight: w,
+            ..TrainConfig::default()
+        };
+        f64::from(
+            Trainer::new(m, p, tc)
+                .unwrap()
+                .eval_loss(&batch, 7)
+                .unwrap(),
+        )
+    };
+    let (l1, l2, l3) = (loss(1.0), loss(2.0), loss(3.0));
+    // L(w) = (Σ_arm ℓ + w Σ_grip ℓ) / Σ m: linear in w, rising with it
+    assert!(l2 > l1 && l3 > l2, "{l1} {l2} {l3}");
+    assert!(
+        ((l3 - l1) - 2.0 * (l2 - l1)).abs() < 1e-4 * l3,
+        "{l1} {l2} {l3}"
+    );
+    let (m, p) = FlowModel::init(&cfg, 3).unwrap();
+    let tc = TrainConfig {
+        gripper_loss_weight: 0.0,
+        ..TrainConfig::default()
+    };
+    let msg = Trainer::new(m, p, tc).unwrap_err().to_string();
+    assert!(msg.contains("gripper_loss_weight"), "{msg}");
+}
