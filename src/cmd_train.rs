@@ -51,8 +51,8 @@ pub struct LoopArgs {
     #[arg(long, default_value = "none")]
     pub relative: String,
     /// Save the exponential moving average of the weights with this decay as the
-    /// model (e.g. 0.999; 0: the optimizer's weights).
-    #[arg(long, default_value_t = 0.0)]
+    /// model (0: the optimizer's weights).
+    #[arg(long, default_value_t = training::EMA_DECAY)]
     pub ema: f64,
     /// Weight of the grippers' terms in the flow-matching loss (the arm joints' are 1).
     #[arg(long, default_value_t = 1.0)]
@@ -74,6 +74,10 @@ pub struct TrainArgs {
     /// Continue the run saved at --out.
     #[arg(long)]
     pub resume: bool,
+    /// Teacher: SA-RWFM's advantage temperature α (weights exp(α·A), clipped to
+    /// [w_min, w_max]; default 0.25).
+    #[arg(long)]
+    pub rwfm_alpha: Option<f64>,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -165,7 +169,10 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &datasets,
         a.baseline.as_deref(),
         &a.common.out,
-        &options(&a.common, a.resume)?,
+        &TrainOptions {
+            rwfm_alpha: a.rwfm_alpha,
+            ..options(&a.common, a.resume)?
+        },
         &mut on_step(&pb),
     )
     .with_context(|| format!("training {}", a.common.out.display()))?;

@@ -443,6 +443,8 @@ pub struct TrainOptions {
     pub ema_decay: f64,
     /// Weight of the grippers' terms in the flow-matching loss (1 = unweighted).
     pub gripper_loss_weight: f64,
+    /// SA-RWFM's advantage temperature `α` (teacher; `None`: `RwfmConfig`'s 0.25).
+    pub rwfm_alpha: Option<f64>,
 }
 
 /// Where the snapshot of `out` at `step` goes: `NAME.stepN.safetensors` beside
@@ -468,6 +470,12 @@ pub fn snapshot_path(out: &Path, step: u64) -> PathBuf {
 /// of ten trials); training longer mattered more (policy/README.md).
 pub const STATE_NOISE: [f32; 2] = [2.0, 2.0];
 
+/// Default `ema_decay`: an average over about the last 1000 steps. Measured at paper
+/// scale (310 episodes, 4000 steps, sampler noise 0.25, validation seeds 2000-2019,
+/// 60 trials): 25 successes with it against 18 without (20 against 16 at noise 0.5);
+/// the 2000-step snapshot scores 0 either way (policy/README.md).
+pub const EMA_DECAY: f64 = 0.999;
+
 impl Default for TrainOptions {
     fn default() -> Self {
         TrainOptions {
@@ -482,8 +490,9 @@ impl Default for TrainOptions {
             state_noise: STATE_NOISE,
             snapshot_every: 0,
             relative: RelativeActions::None,
-            ema_decay: 0.0,
+            ema_decay: EMA_DECAY,
             gripper_loss_weight: 1.0,
+            rwfm_alpha: None,
         }
     }
 }
@@ -707,6 +716,9 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
     c.optimizer.lr_warmup_steps = warmup;
     c.optimizer.decay_steps = opts.steps.saturating_sub(warmup);
     c.optimizer.min_lr = opts.lr / 10.0;
+    if let Some(a) = opts.rwfm_alpha {
+        c.rwfm.alpha = a;
+    }
     c
 }
 
@@ -894,4 +906,42 @@ pub fn distill(
             val_mse_vs_teacher_after: after,
         },
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options_reach_the_trainer_config() {
+        let opts = TrainOptions {
+            steps: 4000,
+            ema_decay: 0.999,
+            gripper_loss_weight: 3.0,
+            rwfm_alpha: Some(1.0),
+            ..TrainOptions::default()
+        };
+        let c = train_config(&opts);
+        assert_eq!(c.ema_decay, 0.999);
+        assert_eq!(c.gripper_loss_weight, 3.0);
+        assert_eq!(c.rwfm.alpha, 1.0);
+        assert_eq!(c.optimizer.lr_warmup_steps, 200);
+        assert_eq!(c.optimizer.decay_steps, 3800);
+        let c = train_config(&TrainOptions::default());
+        assert_eq!(c.rwfm.alpha, haptic_policy::RwfmConfig::default().alpha);
+        assert_eq!((c.ema_decay, c.gripper_loss_weight), (EMA_DECAY, 1.0));
+    }
+
+    #[test]
+    fn relative_masks_pick_the_grippers_or_everything() {
+        let g = RelativeActions::Grippers.mask();
+        assert_eq!(
+            (0..12).filter(|&j| g[j]).collect::<Vec<_>>(),
+            vec![ARM_DOF - 1, 2 * ARM_DOF - 1]
+        );
+        assert!(RelativeActions::All.mask().iter().all(|&r| r));
+        assert!(RelativeActions::None.mask().iter().all(|&r| !r));
+        let msg = RelativeActions::parse("some").unwrap_err().to_string();
+        assert!(msg.contains("none, grippers or all"), "{msg}");
+    }
 }
