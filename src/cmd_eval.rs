@@ -38,7 +38,7 @@ pub struct EvalArgs {
     /// Checkpoint policies: scale of the sampler's starting noise, x_0 ~ N(0, s²)
     /// (default: each checkpoint's `noise_scale`; 1 samples as trained, 0 is
     /// deterministic).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub noise_scale: Option<f32>,
     /// Worker threads (default: the machine's cores).
     #[arg(long)]

@@ -260,7 +260,7 @@ pub struct CheckArgs {
     #[arg(long)]
     pub euler_steps: Option<usize>,
     /// Scale of the sampler's starting noise (default: the checkpoint's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub noise_scale: Option<f32>,
     #[arg(long)]
     pub json: bool,

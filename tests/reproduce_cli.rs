@@ -95,6 +95,39 @@ fn train_snapshots_noise_and_curves(out: &std::path::Path) {
             "missing snapshot file {f}"
         );
     }
+    // the default recipe: the weights' average is the model, the optimizer's own
+    // weights sit beside it, and new models sample at noise scale 0.25
+    assert!(out.join("snap/b.live.safetensors").is_file());
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("snap/b.json")).unwrap()).unwrap();
+    assert_eq!(meta["model"]["noise_scale"].as_f64(), Some(0.25));
+    assert_eq!(meta["train"]["config"]["ema_decay"].as_f64(), Some(0.999));
+    let eval = |scale: &str| {
+        bin()
+            .args([
+                "eval",
+                "--scenario",
+                "jar",
+                "--trials",
+                "1",
+                "--noise-scale",
+                scale,
+            ])
+            .arg("--policy")
+            .arg(&ckpt)
+            .arg("--out")
+            .arg(out.join("snap/eval"))
+            .output()
+            .unwrap()
+    };
+    let o = eval("-1");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("noise scale -1") && !err.contains("panicked"),
+        "{err}"
+    );
+    let o = eval("0");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for bad in [["--state-noise", "-1"], ["--gripper-noise", "NaN"]] {
         let o = train(&bad);
         let err = String::from_utf8_lossy(&o.stderr);
