@@ -152,10 +152,7 @@ fn load(spec: &str, seed: u64) -> Result<(FlowPolicy, Metadata)> {
 pub fn run(a: &ServeArgs) -> Result<()> {
     let (mut policy, meta) = load(&a.policy, a.seed)?;
     if let Some(ns) = a.noise_scale {
-        if !(ns.is_finite() && ns >= 0.0) {
-            bail!("--noise-scale {ns}: must be a finite number >= 0");
-        }
-        policy.set_noise_scale(ns);
+        policy.set_noise_scale(ns)?;
     }
     let api_key = a.api_key_file.as_deref().map(read_key).transpose()?;
     if a.max_frame_mib == 0 {

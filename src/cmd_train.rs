@@ -272,10 +272,7 @@ pub fn run_check(a: &CheckArgs) -> Result<()> {
     let mut policy = haptic_policy::FlowPolicy::from_checkpoint(&a.policy, a.seed)
         .with_context(|| format!("loading policy {}", a.policy.display()))?;
     if let Some(ns) = a.noise_scale {
-        if !(ns.is_finite() && ns >= 0.0) {
-            bail!("--noise-scale {ns}: must be a finite number >= 0");
-        }
-        policy.set_noise_scale(ns);
+        policy.set_noise_scale(ns)?;
     }
     let pb = ProgressBar::new(0);
     pb.set_style(

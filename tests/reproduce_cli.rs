@@ -123,7 +123,10 @@ fn train_snapshots_noise_and_curves(out: &std::path::Path) {
     let o = eval("-1");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        !o.status.success() && err.contains("noise scale -1") && !err.contains("panicked"),
+        !o.status.success()
+            && err.contains("noise scale")
+            && err.contains("-1")
+            && !err.contains("panicked"),
         "{err}"
     );
     let o = eval("0");

@@ -219,6 +219,18 @@ fn unit_noise_scale() -> f32 {
     1.0
 }
 
+/// A sampling noise scale must be a finite number ≥ 0; the error names `key`.
+pub fn check_noise_scale(s: f32, key: &str) -> Result<()> {
+    if s.is_finite() && s >= 0.0 {
+        Ok(())
+    } else {
+        Err(PolicyError::bad_config(
+            key,
+            format!("{s}: must be a finite number >= 0"),
+        ))
+    }
+}
+
 /// The sampling noise scale of new models, see [`ModelConfig::noise_scale`].
 ///
 /// Chosen on validation seeds, never the reported ones (policy/README.md): closed-loop
@@ -458,12 +470,7 @@ impl ModelConfig {
                 }
             }
         }
-        if !(self.noise_scale.is_finite() && self.noise_scale >= 0.0) {
-            return Err(PolicyError::bad_config(
-                "model.noise_scale",
-                format!("{}: must be a finite number >= 0", self.noise_scale),
-            ));
-        }
+        check_noise_scale(self.noise_scale, "model.noise_scale")?;
         let n = &self.norm;
         let lens = [
             (

@@ -68,8 +68,11 @@ impl FlowPolicy {
     /// Scales the starting noise `x_0 ~ N(0, s²I)` of every chunk (default: the
     /// config's `noise_scale`; 0 starts every chunk at the prior's mean, which makes
     /// sampling deterministic).
-    pub fn set_noise_scale(&mut self, s: f32) {
-        self.noise_scale = s.max(0.0);
+    /// A negative or non-finite scale is refused (`model.noise_scale`'s rule).
+    pub fn set_noise_scale(&mut self, s: f32) -> Result<()> {
+        crate::config::check_noise_scale(s, "noise scale")?;
+        self.noise_scale = s;
+        Ok(())
     }
 
     /// Sets the noise seed (takes effect now and at every reset).

@@ -62,10 +62,9 @@ impl PolicyMaker {
     pub fn checkpoint_sampled(dir: &Path, noise_scale: Option<f32>) -> Result<Self> {
         let meta = haptic_policy::checkpoint::read_meta(dir)
             .map_err(|e| EvalError::Invalid(format!("policy checkpoint {}: {e}", dir.display())))?;
-        if let Some(s) = noise_scale.filter(|s| !(s.is_finite() && *s >= 0.0)) {
-            return Err(EvalError::Invalid(format!(
-                "noise scale {s}: must be a finite number >= 0"
-            )));
+        if let Some(s) = noise_scale {
+            haptic_policy::config::check_noise_scale(s, "noise scale")
+                .map_err(|e| EvalError::Invalid(e.to_string()))?;
         }
         let tasks = meta.model.tasks.iter().map(|t| t.name.clone()).collect();
         let path = dir.to_path_buf();
@@ -74,7 +73,8 @@ impl PolicyMaker {
                 EvalError::Invalid(format!("policy checkpoint {}: {e}", path.display()))
             })?;
             if let Some(s) = noise_scale {
-                p.set_noise_scale(s);
+                p.set_noise_scale(s)
+                    .map_err(|e| EvalError::Invalid(e.to_string()))?;
             }
             Ok(Box::new(p))
         };

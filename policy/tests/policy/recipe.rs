@@ -183,7 +183,7 @@ fn noise_scale_0_samples_one_chunk_for_every_seed_and_1_does_not() {
     let chunk = |scale: Option<f32>, seed: u64| {
         let mut p = FlowPolicy::new(model.clone(), params.clone(), seed);
         if let Some(s) = scale {
-            p.set_noise_scale(s);
+            p.set_noise_scale(s).unwrap();
         }
         p.act(&obs).unwrap().actions
     };
@@ -206,6 +206,9 @@ fn noise_scale_0_samples_one_chunk_for_every_seed_and_1_does_not() {
         spread(0.25),
         spread(1.0)
     );
+    let mut p = FlowPolicy::new(model.clone(), params.clone(), 0);
+    let msg = p.set_noise_scale(-0.5).unwrap_err().to_string();
+    assert!(msg.contains("noise scale"), "{msg}");
     cfg.noise_scale = f32::NAN;
     let msg = FlowModel::init(&cfg, 0).unwrap_err().to_string();
     assert!(msg.contains("model.noise_scale"), "{msg}");
