@@ -103,9 +103,7 @@ impl Normalization {
             (self.action_min[j], self.action_max[j])
         }
     }
-}
 
-impl Normalization {
     /// Defaults for SO-101 joint values: angles mean 0°, std 90°, actions −90..90°;
     /// grippers mean 50, std 50, actions 0..100; objects mean 0, std 1.
     pub fn so101(state_dim: usize, action_dim: usize, object_dim: usize) -> Self {
@@ -217,6 +215,22 @@ pub fn fit_min_max(rows: &[&[f32]], dim: usize, min_span: f32) -> Result<(Vec<f3
 
 fn unit_noise_scale() -> f32 {
     1.0
+}
+
+/// Every `max[j]` finite and above its `min[j]` (`what` is `action` or `delta`, the
+/// key `model.norm.{what}_max`).
+fn check_ranges(min: &[f32], max: &[f32], what: &str) -> Result<()> {
+    if min
+        .iter()
+        .zip(max)
+        .any(|(lo, hi)| !lo.is_finite() || !hi.is_finite() || !(hi > lo))
+    {
+        return Err(PolicyError::bad_config(
+            format!("model.norm.{what}_max"),
+            format!("every {what}_max must be finite and above its {what}_min"),
+        ));
+    }
+    Ok(())
 }
 
 /// A sampling noise scale must be a finite number ≥ 0; the error names `key`.
@@ -354,6 +368,21 @@ impl ModelConfig {
             noise_scale: NOISE_SCALE,
             norm: Normalization::so101(ARMS * ARM_DOF, ARMS * ARM_DOF, object_dim),
         }
+    }
+
+    /// `n` starting-noise values for sampling: standard normal draws from `rng`
+    /// scaled by [`ModelConfig::noise_scale`].
+    pub fn sampling_noise(&self, rng: &mut crate::rng::SeededRng, n: usize) -> Vec<f32> {
+        self.scaled_noise(rng, n, self.noise_scale)
+    }
+
+    /// [`ModelConfig::sampling_noise`] at another scale.
+    pub fn scaled_noise(&self, rng: &mut crate::rng::SeededRng, n: usize, s: f32) -> Vec<f32> {
+        let mut x0 = rng.normal_vec(n);
+        if s != 1.0 {
+            x0.iter_mut().for_each(|v| *v *= s);
+        }
+        x0
     }
 
     /// Joint state values (`arms · arm_dof`).
@@ -507,16 +536,7 @@ impl ModelConfig {
                 ));
             }
         }
-        if n.action_min
-            .iter()
-            .zip(&n.action_max)
-            .any(|(lo, hi)| !lo.is_finite() || !hi.is_finite() || !(hi > lo))
-        {
-            return Err(PolicyError::bad_config(
-                "model.norm.action_max",
-                "every action_max must be finite and above its action_min",
-            ));
-        }
+        check_ranges(&n.action_min, &n.action_max, "action")?;
         if !n.relative.is_empty() {
             if n.relative.len() != self.action_dim {
                 return Err(PolicyError::bad_config(
@@ -545,16 +565,7 @@ impl ModelConfig {
                     ));
                 }
             }
-            if n.delta_min
-                .iter()
-                .zip(&n.delta_max)
-                .any(|(lo, hi)| !lo.is_finite() || !hi.is_finite() || !(hi > lo))
-            {
-                return Err(PolicyError::bad_config(
-                    "model.norm.delta_max",
-                    "every delta_max must be finite and above its delta_min",
-                ));
-            }
+            check_ranges(&n.delta_min, &n.delta_max, "delta")?;
         }
         if !(n.tactile_scale_n > 0.0) || !n.tactile_scale_n.is_finite() {
             return Err(PolicyError::bad_config(

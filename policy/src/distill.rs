@@ -68,10 +68,7 @@ pub fn teacher_targets(
     }
     let cfg = teacher.config();
     let b = obs.len();
-    let mut x0 = rng.normal_vec(b * cfg.chunk_values());
-    if cfg.noise_scale != 1.0 {
-        x0.iter_mut().for_each(|v| *v *= cfg.noise_scale);
-    }
+    let x0 = cfg.sampling_noise(rng, b * cfg.chunk_values());
     let noise = Tensor::from_vec(x0, (b, cfg.chunk_values()), teacher.device())?;
     // constants for the student: without `detach` every Stage 3 step would
     // back-propagate through the teacher's whole sampling graph

@@ -97,10 +97,7 @@ impl Policy for FlowPolicy {
         let cfg = self.model.config();
         let t = ObsTensors::from_observations(&[obs], cfg, self.model.device())?;
         let n = cfg.chunk_values();
-        let mut x0 = self.rng.normal_vec(n);
-        if self.noise_scale != 1.0 {
-            x0.iter_mut().for_each(|v| *v *= self.noise_scale);
-        }
+        let x0 = cfg.scaled_noise(&mut self.rng, n, self.noise_scale);
         let noise = Tensor::from_vec(x0, (1, n), self.model.device())?;
         let chunk = self.model.sample(&t, &noise, self.euler_steps)?;
         let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
