@@ -14,6 +14,8 @@ use haptic_eval::reward::RewardConfig;
 use haptic_eval::training::{self, TrainOptions};
 use haptic_policy::{ObsMode, PolicyKind};
 
+use crate::cmd_train::{bar, bar_of, on_step};
+
 /// The paper's ablation table (Table: Ablation Study of Tactile Distillation): row,
 /// successes out of 20 for jar, waffles, egg, and the mean (%).
 pub const PAPER_ABLATION: [(&str, [u32; 3], f64); 4] = [
@@ -45,9 +47,13 @@ pub struct ReproduceArgs {
 
 struct Scale {
     spec: GenerateSpec,
+    /// Optimizer steps of the baseline, and of the teacher and the student each.
+    baseline_steps: u64,
     steps: u64,
     batch: usize,
     stride: usize,
+    /// Frame stride of the distillation's samples (Stage 1 targets and Stage 3).
+    distill_stride: usize,
     trials: usize,
 }
 
@@ -65,16 +71,25 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
                     .collect(),
                 ..GenerateSpec::paper(seed)
             },
+            baseline_steps: 20,
             steps: 20,
             batch: 16,
             stride: 8,
+            distill_stride: 8,
             trials: 2,
         }),
         "paper" => Ok(Scale {
             spec: GenerateSpec::paper(seed),
+            // the baseline at 2000 steps scored 0 of 60 validation trials, at 4000
+            // 25 of 60 (seeds 2000-2019, policy/README.md); the teacher and the
+            // student start from trained weights and take 2000 each
+            baseline_steps: 4000,
             steps: 2000,
             batch: 64,
             stride: 1,
+            // every other frame (15 Hz starts of 50-step chunks, which overlap by
+            // 48 steps): Stage 1's teacher sampling halves (about 5 of 10 min)
+            distill_stride: 2,
             trials: 20,
         }),
         other => bail!("--scale `{other}`: allowed tiny, paper"),
@@ -140,18 +155,16 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         ),
         t0,
     );
+    let pb = bar_of(sc.spec.plan()?.len() as u64, "episodes")?;
     generate::generate(
         &sc.spec,
         &data,
         jobs,
         &AtomicBool::new(false),
         0,
-        &mut |p, _, _| {
-            if p.done % 10 == 0 || p.done == p.total {
-                eprintln!("  {}/{} episodes", p.done, p.total);
-            }
-        },
+        &mut |p, _, _| pb.set_position(p.done as u64),
     )?;
+    pb.finish_and_clear();
     let ds = Dataset::open(&data)?;
     // 2. rewards
     stage("computing the tactile safety reward", t0);
@@ -168,21 +181,30 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         ..TrainOptions::default()
     };
     let path = |n: &str| models.join(format!("{n}.safetensors"));
-    let quiet = &mut |_: &haptic_policy::StepStats, _: Option<f32>| {};
-    stage(&format!("training the baseline ({} steps)", sc.steps), t0);
+    stage(
+        &format!("training the baseline ({} steps)", sc.baseline_steps),
+        t0,
+    );
+    let pb = bar(sc.baseline_steps)?;
     training::train(
         PolicyKind::Baseline,
         ObsMode::State,
         &datasets,
         None,
         &path("baseline"),
-        &opts,
-        quiet,
+        &TrainOptions {
+            steps: sc.baseline_steps,
+            save_every: sc.baseline_steps,
+            ..opts.clone()
+        },
+        &mut on_step(&pb),
     )?;
+    pb.finish_and_clear();
     stage(
         &format!("training the SA-RWFM teacher ({} steps)", sc.steps),
         t0,
     );
+    let pb = bar(sc.steps)?;
     training::train(
         PolicyKind::Teacher,
         ObsMode::State,
@@ -190,9 +212,12 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         Some(&path("baseline")),
         &path("teacher"),
         &opts,
-        quiet,
+        &mut on_step(&pb),
     )?;
+    pb.finish_and_clear();
     stage(&format!("distilling the student ({} steps)", sc.steps), t0);
+    // one bar for Stage 1 (teacher chunks) and then Stage 3 (optimizer steps)
+    let pb = bar_of(0, "")?;
     let (_, distill) = training::distill(
         &path("teacher"),
         &datasets,
@@ -200,11 +225,26 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         0.5,
         &TrainOptions {
             resume: false,
+            stride: sc.distill_stride,
             ..opts.clone()
         },
-        &mut |s| eprintln!("  {s}"),
-        quiet,
+        training::DistillProgress {
+            on_stage: &mut |s| {
+                pb.suspend(|| stage(&format!("  {s}"), t0));
+                if s.starts_with("stage 3") {
+                    pb.set_length(sc.steps);
+                    pb.set_position(0);
+                }
+            },
+            on_targets: &mut |done, total| {
+                pb.set_length(total as u64);
+                pb.set_position(done as u64);
+                pb.set_message("teacher chunks");
+            },
+            on_step: &mut on_step(&pb),
+        },
     )?;
+    pb.finish_and_clear();
     // 6. evaluation, sync and async
     let specs = |()| -> Result<Vec<PolicySpec>> {
         ["baseline", "teacher", "student"]
@@ -215,6 +255,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
             })
             .collect()
     };
+    let tasks = ["jar", "waffles", "egg"];
     let mut reports = vec![];
     for mode in ["sync", "async"] {
         stage(
@@ -229,21 +270,24 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         cfg.jobs = jobs;
         cfg.loop_cfg.mode = mode.parse()?;
         cfg.loop_cfg.latency_ms = a.latency_ms;
-        let r = evaluate::run(&cfg)?;
+        let pb = bar_of((3 * tasks.len() * sc.trials) as u64, "trials")?;
+        let r = evaluate::run_with_progress(&cfg, &|_| pb.inc(1))?;
+        pb.finish_and_clear();
         evaluate::report::write_all(&r, &[], &out.join(format!("eval-{mode}")))?;
         reports.push(r);
     }
     let (sync, asyn) = (&reports[0], &reports[1]);
     // 7. our tables beside the paper's
-    let tasks = ["jar", "waffles", "egg"];
     let mut md = String::new();
     md.push_str(&format!(
-        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models: {} optimizer steps each (state observations). Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher and student {} each; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
         a.scale,
         a.seed,
         ds.info().total_episodes,
         ds.info().total_frames,
+        sc.baseline_steps,
         sc.steps,
+        sc.distill_stride,
         sc.trials,
         a.latency_ms
     ));

@@ -78,6 +78,10 @@ pub struct TrainArgs {
     /// [w_min, w_max]; default 0.25).
     #[arg(long)]
     pub rwfm_alpha: Option<f64>,
+    /// Teacher: take the reward as a condition of the action expert (on), or only
+    /// weight the samples by it (off).
+    #[arg(long, default_value = "on")]
+    pub reward_condition: String,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -120,19 +124,26 @@ fn open_all(paths: &[PathBuf]) -> Result<Vec<Dataset>> {
         .collect()
 }
 
-fn bar(steps: u64) -> Result<ProgressBar> {
-    let pb = ProgressBar::new(steps);
+/// A progress bar over `steps` optimizer steps, with rate, ETA and the loss.
+pub(crate) fn bar(steps: u64) -> Result<ProgressBar> {
+    bar_of(steps, "steps")
+}
+
+/// A progress bar over `len` things called `unit`, with rate, ETA and a message.
+pub(crate) fn bar_of(len: u64, unit: &str) -> Result<ProgressBar> {
+    let pb = ProgressBar::new(len);
     pb.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}",
-        )
+        ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{per_sec}}  ETA {{eta}}  {{msg}}"
+        ))
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .progress_chars("=> "),
     );
     Ok(pb)
 }
 
-fn on_step(pb: &ProgressBar) -> impl FnMut(&StepStats, Option<f32>) + '_ {
+/// The training callback that moves `pb` and shows the losses.
+pub(crate) fn on_step(pb: &ProgressBar) -> impl FnMut(&StepStats, Option<f32>) + '_ {
     let mut last_val = None;
     move |s, v| {
         if v.is_some() {
@@ -171,6 +182,11 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &a.common.out,
         &TrainOptions {
             rwfm_alpha: a.rwfm_alpha,
+            reward_condition: match a.reward_condition.as_str() {
+                "on" => true,
+                "off" => false,
+                other => bail!("--reward-condition `{other}`: allowed on, off"),
+            },
             ..options(&a.common, a.resume)?
         },
         &mut on_step(&pb),
@@ -202,8 +218,13 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         &a.common.out,
         a.alpha_d,
         &options(&a.common, false)?,
-        &mut |stage| pb.println(stage),
-        &mut on_step(&pb),
+        training::DistillProgress {
+            on_stage: &mut |stage| pb.println(stage),
+            on_targets: &mut |done, total| {
+                pb.set_message(format!("stage 1: teacher targets {done}/{total}"))
+            },
+            on_step: &mut on_step(&pb),
+        },
     )
     .with_context(|| {
         format!(

@@ -4,7 +4,9 @@
 //! per-sample scores. Nothing here knows the simulator.
 
 use haptic_policy::observation::{ARM_DOF, CameraFrame, ENV_STATE_DIM, Observation, TactileMaps};
-use haptic_policy::{ModelConfig, ObsMode, RewardScores, Sample, SeededRng};
+use haptic_policy::{
+    ModelConfig, ObsMode, RewardCondition, RewardScores, RwfmConfig, Sample, SeededRng,
+};
 
 use crate::dataset::encode::{ACTION, ENV_STATE, IMAGES, STATE, TACTILE, decode_png};
 use crate::dataset::rewards::read_reward_tables;
@@ -30,6 +32,9 @@ pub struct TrainEpisode {
     pub chunk_return: Option<Vec<f32>>,
     /// The episode's `R_episode`, when read.
     pub r_episode: Option<f32>,
+    /// Per frame: the advantage `A` of the reward tables (Eq. 15 over the whole
+    /// data set, within the task), when read.
+    pub advantage: Option<Vec<f32>>,
 }
 
 /// A sample's address: (episode position in [`TrainSet::episodes`], frame).
@@ -182,11 +187,12 @@ pub fn read_train_set(
             } else {
                 None
             };
-            let (chunk_return, r_episode) = match &tables {
+            let (chunk_return, r_episode, advantage) = match &tables {
                 Some(t) => {
                     let m = &ep.meta;
                     let from = m.dataset_from_index as usize;
                     let cr = t.steps[from..from + n].iter().map(|s| s.2 as f32).collect();
+                    let adv = t.steps[from..from + n].iter().map(|s| s.3 as f32).collect();
                     let re = t
                         .episodes
                         .iter()
@@ -199,9 +205,9 @@ pub fn read_train_set(
                                 m.episode_index
                             ))
                         })?;
-                    (Some(cr), Some(re))
+                    (Some(cr), Some(re), Some(adv))
                 }
-                None => (None, None),
+                None => (None, None, None),
             };
             episodes.push(TrainEpisode {
                 dataset: d,
@@ -215,6 +221,7 @@ pub fn read_train_set(
                 images,
                 chunk_return,
                 r_episode,
+                advantage,
             });
         }
     }
@@ -272,6 +279,54 @@ impl TrainSet {
             s.group.push(ep.task as u32);
         }
         Ok(s)
+    }
+
+    /// The reward tables' advantages `A` of samples (the reward condition's inputs).
+    pub fn advantages(&self, idx: &[(usize, usize)]) -> Result<Vec<f32>, DatasetError> {
+        idx.iter()
+            .map(|&(e, t)| {
+                self.episodes[e]
+                    .advantage
+                    .as_ref()
+                    .map(|a| a[t])
+                    .ok_or_else(|| {
+                        DatasetError::Invalid(
+                            "the training set was read without reward tables".into(),
+                        )
+                    })
+            })
+            .collect()
+    }
+
+    /// The reward condition asked for when acting: per task, the advantage that
+    /// one training sample in ten of the task reaches (the 90th percentile, see
+    /// [`REWARD_TARGET_QUANTILE`]).
+    pub fn reward_condition(
+        &self,
+        cfg: &ModelConfig,
+        idx: &[(usize, usize)],
+    ) -> Result<RewardCondition, DatasetError> {
+        let adv = self.advantages(idx)?;
+        let mut target = Vec::with_capacity(cfg.tasks.len());
+        for (task, tc) in cfg.tasks.iter().enumerate() {
+            let mut a: Vec<f32> = idx
+                .iter()
+                .zip(&adv)
+                .filter(|((e, _), _)| self.episodes[*e].task == task)
+                .map(|(_, &a)| a)
+                .collect();
+            if a.is_empty() {
+                return Err(DatasetError::Invalid(format!(
+                    "no training sample of task `{}`: the reward condition needs one",
+                    tc.name
+                )));
+            }
+            a.sort_by(f32::total_cmp);
+            let k = ((a.len() - 1) as f64 * REWARD_TARGET_QUANTILE).round() as usize;
+            target.push(a[k]);
+        }
+        let c_a = RwfmConfig::default().c_a as f32;
+        Ok(RewardCondition { c_a, target })
     }
 
     /// A random batch of sample addresses (with replacement), from `rng`.
@@ -445,7 +500,16 @@ pub struct TrainOptions {
     pub gripper_loss_weight: f64,
     /// SA-RWFM's advantage temperature `α` (teacher; `None`: `RwfmConfig`'s 0.25).
     pub rwfm_alpha: Option<f64>,
+    /// A new teacher takes the reward as a condition of its action expert (see
+    /// `haptic_policy::RewardCondition`); its student keeps the teacher's choice.
+    pub reward_condition: bool,
 }
+
+/// The quantile of a task's training advantages that a reward-conditioned policy is
+/// asked for when acting: high enough to mean "the better demonstrations", and
+/// reached by one sample in ten, so the model has seen thousands of samples near it
+/// (asking beyond the data's range would extrapolate the condition).
+pub const REWARD_TARGET_QUANTILE: f64 = 0.9;
 
 /// Where the snapshot of `out` at `step` goes: `NAME.stepN.safetensors` beside
 /// `NAME.safetensors`, or `stepN/` inside a checkpoint folder.
@@ -493,6 +557,7 @@ impl Default for TrainOptions {
             ema_decay: EMA_DECAY,
             gripper_loss_weight: 1.0,
             rwfm_alpha: None,
+            reward_condition: true,
         }
     }
 }
@@ -520,6 +585,10 @@ fn noisy_batch_of(
     noise: Option<([f32; 2], &mut SeededRng)>,
 ) -> Result<Batch, DatasetError> {
     let mut samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
+    let advantages = match cfg.reward_condition {
+        Some(_) => Some(set.advantages(idx)?),
+        None => None,
+    };
     if let Some((sigma, rng)) = noise
         && sigma.iter().any(|&s| s > 0.0)
     {
@@ -532,7 +601,11 @@ fn noisy_batch_of(
             }
         }
     }
-    Batch::from_samples(&samples, cfg, &Device::Cpu).map_err(perr)
+    let b = Batch::from_samples(&samples, cfg, &Device::Cpu).map_err(perr)?;
+    match advantages {
+        Some(a) => b.with_advantages(&a).map_err(perr),
+        None => Ok(b),
+    }
 }
 
 /// A fixed validation batch: up to `n` samples spread over the held-out episodes.
@@ -587,6 +660,18 @@ pub fn train(
         }
     };
     let resuming = opts.resume && CheckpointPaths::of(out).config.is_file();
+    let read = |cfg: &ModelConfig| {
+        read_train_set(
+            datasets,
+            cfg,
+            ReadOptions {
+                tactile: teacher,
+                rewards: teacher,
+                stride: opts.stride,
+            },
+        )
+    };
+    let mut read_early = None;
     let mut trainer = if resuming {
         Trainer::resume(out).map_err(perr)?
     } else if teacher {
@@ -596,7 +681,16 @@ pub fn train(
             )
         })?;
         let (bm, bp, _) = load_model(base).map_err(perr)?;
-        let (tm, tp, reference) = teacher_from_baseline(&bm, &bp, opts.seed).map_err(perr)?;
+        let condition = if opts.reward_condition {
+            let set = read(bm.config())?;
+            let rc = set.reward_condition(bm.config(), &set.split_validation(5).0)?;
+            read_early = Some(set);
+            Some(rc)
+        } else {
+            None
+        };
+        let (tm, tp, reference) =
+            teacher_from_baseline(&bm, &bp, opts.seed, condition).map_err(perr)?;
         let mut t = Trainer::new(tm, tp, train_config(opts)).map_err(perr)?;
         t.set_anchor(Some(reference)).map_err(perr)?;
         t
@@ -617,15 +711,10 @@ pub fn train(
         Trainer::new(model, params, train_config(opts)).map_err(perr)?
     };
     let cfg = trainer.model().config().clone();
-    let set = read_train_set(
-        datasets,
-        &cfg,
-        ReadOptions {
-            tactile: teacher,
-            rewards: teacher,
-            stride: opts.stride,
-        },
-    )?;
+    let set = match read_early {
+        Some(s) => s,
+        None => read(&cfg)?,
+    };
     if set.samples.is_empty() {
         return Err(DatasetError::Invalid("the datasets hold no frames".into()));
     }
@@ -741,6 +830,16 @@ pub struct DistillReport {
     pub val_mse_vs_teacher_after: f64,
 }
 
+/// What distillation tells its caller as it goes.
+pub struct DistillProgress<'a> {
+    /// A stage begins (its description).
+    pub on_stage: &'a mut dyn FnMut(&str),
+    /// Stage 1: teacher targets done of the samples' total.
+    pub on_targets: &'a mut dyn FnMut(usize, usize),
+    /// Stage 3: every step's statistics and the validation loss when computed.
+    pub on_step: &'a mut dyn FnMut(&StepStats, Option<f32>),
+}
+
 /// Tactile distillation (§III-B): Stage 1 teacher targets for every sample (cached
 /// beside `out`), Stage 2 student initialisation, Stage 3 blended-target training.
 pub fn distill(
@@ -749,9 +848,13 @@ pub fn distill(
     out: &Path,
     alpha_d: f64,
     opts: &TrainOptions,
-    on_stage: &mut dyn FnMut(&str),
-    on_step: &mut dyn FnMut(&StepStats, Option<f32>),
+    progress: DistillProgress,
 ) -> Result<(Trainer, DistillReport), DatasetError> {
+    let DistillProgress {
+        on_stage,
+        on_targets,
+        on_step,
+    } = progress;
     check_options(opts)?;
     let (tm, tp, _) = load_model(teacher_path).map_err(perr)?;
     if tm.config().kind != PolicyKind::Teacher {
@@ -767,7 +870,7 @@ pub fn distill(
         &cfg,
         ReadOptions {
             tactile: true,
-            rewards: false,
+            rewards: cfg.reward_condition.is_some(),
             stride: opts.stride,
         },
     )?;
@@ -790,10 +893,13 @@ pub fn distill(
             let mut rng = SeededRng::for_stream(opts.seed, "teacher-targets");
             let mut parts = vec![];
             for (c, chunk) in set.samples.chunks(256).enumerate() {
-                let b = batch_of(&set, &cfg, chunk)?;
+                let mut b = batch_of(&set, &cfg, chunk)?;
+                // the teacher acts as deployed: asked for its reward target
+                b.obs.advantage = None;
                 let t = teacher_targets(&tm, &b.obs, &mut rng).map_err(perr)?;
                 let ids: Vec<u32> = (c * 256..c * 256 + chunk.len()).map(|i| i as u32).collect();
                 parts.push((ids, t));
+                on_targets((c * 256 + chunk.len()).min(n), n);
             }
             let t = TeacherTargets::from_batches(&parts).map_err(perr)?;
             CheckpointPaths::of(out).create_dir().map_err(perr)?;
@@ -840,9 +946,13 @@ pub fn distill(
             &Device::Cpu,
         )
         .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+        // as deployed (a reward-conditioned student is asked for its target, as the
+        // teacher was for the targets)
+        let mut obs = vb.obs.clone();
+        obs.advantage = None;
         let pred = trainer
             .model()
-            .sample(&vb.obs, &noise, scfg.euler_steps)
+            .sample(&obs, &noise, scfg.euler_steps)
             .map_err(perr)?;
         let d = (pred.reshape(vt.dims()).and_then(|p| p - vt))
             .and_then(|d| d.sqr())
@@ -930,6 +1040,60 @@ mod tests {
         let c = train_config(&TrainOptions::default());
         assert_eq!(c.rwfm.alpha, haptic_policy::RwfmConfig::default().alpha);
         assert_eq!((c.ema_decay, c.gripper_loss_weight), (EMA_DECAY, 1.0));
+    }
+
+    /// Per task, the target is the 90th percentile of that task's samples, the
+    /// other tasks' samples ignored; without reward tables the error says so.
+    #[test]
+    fn reward_targets_are_each_tasks_90th_percentile() {
+        let cfg = ModelConfig::so101(PolicyKind::Teacher, ObsMode::State);
+        let episode = |task: usize, adv: Option<Vec<f32>>| TrainEpisode {
+            dataset: 0,
+            episode_index: 0,
+            task,
+            instruction: String::new(),
+            state: vec![[0.0; 12]; 101],
+            action: vec![[0.0; 12]; 101],
+            object: vec![[0.0; ENV_STATE_DIM]; 101],
+            tactile: None,
+            images: None,
+            chunk_return: None,
+            r_episode: None,
+            advantage: adv,
+        };
+        // task 0: 0, 0.01, …, 1 (90th percentile 0.9); task 1: −6 everywhere but
+        // the first ten frames of a second episode at 2
+        let ramp: Vec<f32> = (0..101).map(|i| i as f32 / 100.0).collect();
+        let mut other = vec![-6.0; 101];
+        other[..10].fill(2.0);
+        let set = TrainSet {
+            episodes: vec![
+                episode(0, Some(ramp)),
+                episode(1, Some(vec![-6.0; 101])),
+                episode(1, Some(other)),
+                episode(2, Some(vec![0.25; 101])),
+            ],
+            samples: vec![],
+        };
+        let all: Vec<SampleAddr> = (0..4).flat_map(|e| (0..101).map(move |t| (e, t))).collect();
+        let rc = set.reward_condition(&cfg, &all).unwrap();
+        assert_eq!(rc.c_a, 6.0);
+        assert!((rc.target[0] - 0.9).abs() < 1e-6, "{:?}", rc.target);
+        // 10 of 202 task-1 samples at 2: the 90th percentile is still −6
+        assert_eq!(rc.target[1], -6.0);
+        assert_eq!(rc.target[2], 0.25);
+        // a task without samples, and samples without reward tables, are errors
+        let msg = set
+            .reward_condition(&cfg, &all[..101])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("no training sample of task"), "{msg}");
+        let bare = TrainSet {
+            episodes: vec![episode(0, None)],
+            samples: vec![],
+        };
+        let msg = bare.advantages(&[(0, 3)]).unwrap_err().to_string();
+        assert!(msg.contains("without reward tables"), "{msg}");
     }
 
     #[test]

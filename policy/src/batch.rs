@@ -22,6 +22,9 @@ pub struct ObsTensors {
     pub tactile: Option<Tensor>,
     /// Task indices `[B]` (u32).
     pub task: Tensor,
+    /// Advantages `A_i` `[B, 1]` for a reward-conditioned model while it trains
+    /// (see [`crate::RewardCondition`]); `None` asks for the model's targets.
+    pub advantage: Option<Tensor>,
 }
 
 /// A training batch: observations, target chunks and masks.
@@ -66,6 +69,27 @@ impl Batch {
             actions,
             ..self.clone()
         })
+    }
+
+    /// The batch with each sample's advantage `A_i` (one value per sample) as the
+    /// reward condition (see [`crate::RewardCondition`]).
+    pub fn with_advantages(mut self, advantages: &[f32]) -> Result<Self> {
+        let b = self.len();
+        if advantages.len() != b {
+            return Err(PolicyError::bad_input(
+                "advantages",
+                format!("{} values for {b} samples", advantages.len()),
+            ));
+        }
+        if let Some(i) = advantages.iter().position(|a| !a.is_finite()) {
+            return Err(PolicyError::bad_input(
+                format!("advantages[{i}]"),
+                "not a finite number",
+            ));
+        }
+        let device = self.actions.device().clone();
+        self.obs.advantage = Some(Tensor::from_slice(advantages, (b, 1), &device)?);
+        Ok(self)
     }
 }
 
@@ -191,6 +215,7 @@ impl ObsTensors {
             images,
             tactile,
             task: Tensor::from_vec(task, b, device)?,
+            advantage: None,
         })
     }
 }
@@ -327,6 +352,9 @@ impl ObsTensors {
                 self.tactile.as_ref(),
                 &[b, TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS],
             )?;
+        }
+        if self.advantage.is_some() {
+            check("obs.advantage", self.advantage.as_ref(), &[b, 1])?;
         }
         Ok(())
     }

@@ -323,6 +323,56 @@ pub struct ModelConfig {
     pub noise_scale: f32,
     /// Input and output normalisation.
     pub norm: Normalization,
+    /// The reward as a condition of the action expert (SA-RWFM teacher and its
+    /// student; `None` for the baseline and for checkpoints without the key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_condition: Option<RewardCondition>,
+}
+
+/// The paper's Fig. 1: "this reward is passed as an additional condition directly
+/// into SA-RWFM action expert". The condition is a sample's advantage `A_i`
+/// (Eq. 15, normalised over the whole data set within its task, the reward tables'
+/// `advantage` column), fed as `A_i / c_A ∈ [-1, 1]` through a zero-initialised
+/// linear map added to the context (so a teacher starts as its baseline). While
+/// training, each sample carries its own `A_i`; when acting, the model is given
+/// `target[task]`: the policy is asked for its high-reward behaviour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardCondition {
+    /// The advantage clip `c_A` that scales the input (6).
+    pub c_a: f32,
+    /// Per task (the model's task order): the advantage asked for when acting.
+    pub target: Vec<f32>,
+}
+
+impl RewardCondition {
+    /// Checks `c_A > 0` and one finite target in `[-c_A, c_A]` per task.
+    pub fn validate(&self, tasks: usize) -> Result<()> {
+        if !(self.c_a.is_finite() && self.c_a > 0.0) {
+            return Err(PolicyError::bad_config(
+                "model.reward_condition.c_a",
+                format!("{} is not a positive number", self.c_a),
+            ));
+        }
+        if self.target.len() != tasks {
+            return Err(PolicyError::bad_config(
+                "model.reward_condition.target",
+                format!("{} values for {tasks} tasks", self.target.len()),
+            ));
+        }
+        if let Some((i, t)) = self
+            .target
+            .iter()
+            .enumerate()
+            .find(|(_, t)| !(t.abs() <= self.c_a))
+        {
+            return Err(PolicyError::bad_config(
+                format!("model.reward_condition.target[{i}]"),
+                format!("{t} is not a number in [-c_A, c_A] = ±{}", self.c_a),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl ModelConfig {
@@ -366,6 +416,7 @@ impl ModelConfig {
             time_dim: 64,
             euler_steps: 10,
             noise_scale: NOISE_SCALE,
+            reward_condition: None,
             norm: Normalization::so101(ARMS * ARM_DOF, ARMS * ARM_DOF, object_dim),
         }
     }
@@ -500,6 +551,9 @@ impl ModelConfig {
             }
         }
         check_noise_scale(self.noise_scale, "model.noise_scale")?;
+        if let Some(rc) = &self.reward_condition {
+            rc.validate(self.tasks.len())?;
+        }
         let n = &self.norm;
         let lens = [
             (

@@ -14,9 +14,9 @@ use std::path::Path;
 use candle_core::{DType, Device, Tensor};
 
 use crate::batch::ObsTensors;
-use crate::config::PolicyKind;
+use crate::config::{PolicyKind, RewardCondition};
 use crate::error::{PolicyError, Result};
-use crate::model::{FlowModel, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use crate::model::{FlowModel, REWARD_PREFIX, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
 use crate::params::ParamStore;
 use crate::rng::SeededRng;
 
@@ -267,12 +267,16 @@ pub fn student_from_teacher(
 /// The teacher's initialisation from the baseline (before SA-RWFM): every baseline
 /// tensor copied; `W_T = [W_baseline | 0]`, `b_T = b_baseline` (so the fresh teacher
 /// ignores touch and acts exactly as the baseline); the tactile encoder drawn fresh
-/// from `seed`. Also returns θ0 for the [`crate::sarwfm::Anchor`]: the baseline's
-/// tensors (the anchor compares `W_T[:, :arm_dof]` with the baseline's `W`).
+/// from `seed`. With a `reward_condition` the teacher also gets the reward's map,
+/// zero at the start (so it still acts as the baseline). Also returns θ0 for the
+/// [`crate::sarwfm::Anchor`]: the baseline's tensors (the anchor compares
+/// `W_T[:, :arm_dof]` with the baseline's `W`; the tactile encoder and the reward
+/// map are free).
 pub fn teacher_from_baseline(
     baseline: &FlowModel,
     baseline_params: &ParamStore,
     seed: u64,
+    reward_condition: Option<RewardCondition>,
 ) -> Result<(FlowModel, ParamStore, BTreeMap<String, Tensor>)> {
     let bcfg = baseline.config();
     if bcfg.kind == PolicyKind::Teacher {
@@ -280,12 +284,13 @@ pub fn teacher_from_baseline(
     }
     let mut tcfg = bcfg.clone();
     tcfg.kind = PolicyKind::Teacher;
+    tcfg.reward_condition = reward_condition;
     let params = ParamStore::new(seed);
     let teacher = FlowModel::new(&tcfg, params.var_builder(baseline.device()))?;
     let reference = baseline_params.snapshot()?;
     let mut map = HashMap::new();
     for (name, var) in params.vars() {
-        let t = if name.starts_with(TACTILE_PREFIX) {
+        let t = if name.starts_with(TACTILE_PREFIX) || name.starts_with(REWARD_PREFIX) {
             var.as_tensor().copy()?
         } else {
             let src = reference.get(&name).ok_or_else(|| {

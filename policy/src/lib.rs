@@ -42,7 +42,7 @@ pub mod train;
 
 pub use batch::{Batch, ObsTensors, Sample};
 pub use checkpoint::{CheckpointMeta, TrainState, load_model, save_model};
-pub use config::{ModelConfig, Normalization, ObsMode, PolicyKind, TaskConfig};
+pub use config::{ModelConfig, Normalization, ObsMode, PolicyKind, RewardCondition, TaskConfig};
 pub use error::{PolicyError, Result};
 pub use flow_policy::FlowPolicy;
 pub use loss_log::LossCsv;

@@ -1,9 +1,9 @@
 //! The flow-matching policy network: encoders → context → velocity network.
 
 use candle_core::{Device, Module, Tensor};
-use candle_nn::{Embedding, VarBuilder};
+use candle_nn::{Embedding, Linear, VarBuilder};
 
-use super::layers::{Mlp2, time_embedding};
+use super::layers::{Mlp2, linear_zero, time_embedding};
 use super::obs_encoder::ObsEncoder;
 use super::state_proj::StateProjection;
 use super::tactile_encoder::DualTactileEncoder;
@@ -20,6 +20,9 @@ pub const TACTILE_PREFIX: &str = "tactile_encoder.";
 pub const STATE_PROJ_WEIGHT: &str = "state_proj.weight";
 /// Name of the state projection's bias (`b_T` or `b_S`).
 pub const STATE_PROJ_BIAS: &str = "state_proj.bias";
+/// Parameter-name prefix of the reward condition's map (see
+/// [`crate::RewardCondition`]), which a baseline does not have.
+pub const REWARD_PREFIX: &str = "reward_embedding.";
 
 /// Per-dimension affine maps, `[1, n]` rows.
 #[derive(Debug, Clone)]
@@ -66,6 +69,9 @@ pub struct FlowModel {
     state_proj: StateProjection,
     tactile_encoder: Option<DualTactileEncoder>,
     context: Mlp2,
+    /// `Linear(1 → ctx_dim)`, zero at initialisation, and the per-task targets
+    /// `[tasks, 1]` (already divided by `c_A`), when the reward is a condition.
+    reward: Option<(Linear, Tensor)>,
     velocity: VelocityNet,
     state_norm: Affine,
     action_norm: Affine,
@@ -112,6 +118,16 @@ impl FlowModel {
             )?,
             tactile_encoder,
             context: Mlp2::new(ctx_in, cfg.ctx_dim, cfg.ctx_dim, vb.pp("context"))?,
+            reward: match &cfg.reward_condition {
+                Some(rc) => {
+                    let t: Vec<f32> = rc.target.iter().map(|t| t / rc.c_a).collect();
+                    Some((
+                        linear_zero(1, cfg.ctx_dim, vb.pp("reward_embedding"))?,
+                        Tensor::from_vec(t, (rc.target.len(), 1), &device)?,
+                    ))
+                }
+                None => None,
+            },
             velocity: VelocityNet::new(cfg, vb.pp("velocity"))?,
             state_norm: Affine::new(&n.state_mean, &n.state_std, &device)?,
             action_norm: {
@@ -232,9 +248,19 @@ impl FlowModel {
             _ => None,
         };
         let tokens = self.state_proj.forward(&q, f.as_ref())?;
-        Ok(self
+        let c = self
             .context
-            .forward(&Tensor::cat(&[&obs_feat, &task, &tokens], 1)?)?)
+            .forward(&Tensor::cat(&[&obs_feat, &task, &tokens], 1)?)?;
+        match (&self.reward, &self.cfg.reward_condition) {
+            (Some((map, targets)), Some(rc)) => {
+                let a = match &obs.advantage {
+                    Some(a) => (a / f64::from(rc.c_a))?.clamp(-1.0f32, 1.0f32)?,
+                    None => targets.index_select(&obs.task, 0)?,
+                };
+                Ok(c.broadcast_add(&map.forward(&a)?)?)
+            }
+            _ => Ok(c),
+        }
     }
 
     /// Precomputes the context's share of the velocity network.

@@ -7,5 +7,7 @@ pub mod state_proj;
 pub mod tactile_encoder;
 pub mod velocity_net;
 
-pub use flow_model::{FlowModel, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+pub use flow_model::{
+    FlowModel, REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX,
+};
 pub use velocity_net::PreparedContext;

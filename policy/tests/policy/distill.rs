@@ -3,7 +3,7 @@
 
 use candle_core::{Device, IndexOp, Tensor};
 use haptic_policy::distill::*;
-use haptic_policy::model::{STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use haptic_policy::model::{REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
 use haptic_policy::*;
 
 use crate::common::{flat, random_batch, tiny_cfg};
@@ -13,7 +13,7 @@ use crate::common::{flat, random_batch, tiny_cfg};
 fn trained_teacher() -> (FlowModel, ParamStore) {
     let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
     let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
-    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2).unwrap();
+    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None).unwrap();
     let mut trainer = Trainer::new(teacher, tparams, TrainConfig::default()).unwrap();
     trainer.set_anchor(Some(theta0)).unwrap();
     let batch = random_batch(trainer.model().config(), 6, 4);
@@ -41,7 +41,7 @@ fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
     )
     .unwrap();
     v.set(&(t * 0.05).unwrap()).unwrap();
-    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2).unwrap();
+    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None).unwrap();
     let w_t = tparams.var(STATE_PROJ_WEIGHT).unwrap();
     assert_eq!(w_t.dims(), &[32, 134], "W_T ∈ R^{{32×134}}");
     let w_b = bparams.var(STATE_PROJ_WEIGHT).unwrap();
@@ -270,4 +270,110 @@ pub fn tempdir(name: &str) -> TempDir {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     TempDir(d)
+}
+
+/// A teacher with the reward as a condition starts as its baseline (the map is zero,
+/// so any advantage gives the baseline's chunks), is not anchored there, keeps the
+/// condition through SA-RWFM steps, and its student inherits the map bit for bit.
+#[test]
+fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
+    let v = bparams.var("velocity.output.weight").unwrap();
+    let t = Tensor::from_vec(
+        SeededRng::new(5).normal_vec(v.elem_count()),
+        v.shape(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    v.set(&(t * 0.05).unwrap()).unwrap();
+    let tasks = bcfg.tasks.len();
+    let rc = RewardCondition {
+        c_a: 6.0,
+        target: vec![0.5; tasks],
+    };
+    let (teacher, tparams, theta0) =
+        teacher_from_baseline(&baseline, &bparams, 2, Some(rc.clone())).unwrap();
+    assert_eq!(teacher.config().reward_condition.as_ref(), Some(&rc));
+    let map: Vec<String> = tparams
+        .names()
+        .into_iter()
+        .filter(|n| n.starts_with(REWARD_PREFIX))
+        .collect();
+    assert_eq!(map.len(), 2, "weight and bias of the reward map: {map:?}");
+    assert!(!theta0.keys().any(|n| n.starts_with(REWARD_PREFIX)));
+    let noise = Tensor::from_vec(
+        SeededRng::new(1).normal_vec(4 * bcfg.chunk_values()),
+        (4, bcfg.chunk_values()),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let batch = random_batch(&teacher.config().clone(), 4, 8);
+    let ab = baseline.sample(&batch.obs, &noise, 10).unwrap();
+    for adv in [None, Some(-6.0f32), Some(3.0)] {
+        let b = match adv {
+            Some(a) => batch.clone().with_advantages(&[a; 4]).unwrap(),
+            None => batch.clone(),
+        };
+        let at = teacher.sample(&b.obs, &noise, 10).unwrap();
+        let d = (at - &ab).unwrap().abs().unwrap().max_all().unwrap();
+        let d = d.to_scalar::<f32>().unwrap();
+        assert!(
+            d < 1e-3,
+            "advantage {adv:?}: teacher and baseline differ by {d}"
+        );
+    }
+    // after SA-RWFM steps on conditioned samples the condition matters
+    let mut trainer = Trainer::new(teacher, tparams, TrainConfig::default()).unwrap();
+    trainer.set_anchor(Some(theta0)).unwrap();
+    let scores = RewardScores {
+        chunk: vec![0.0, -1.0, -3.0, 0.0],
+        episode: vec![2.0, 1.0, -4.0, 3.0],
+        group: vec![0, 1, 2, 0],
+    };
+    let b = batch
+        .clone()
+        .with_advantages(&[1.0, 0.5, -6.0, 2.0])
+        .unwrap();
+    for _ in 0..3 {
+        trainer.rwfm_step(&b, &scores).unwrap();
+    }
+    let model = trainer.model();
+    let low = batch.clone().with_advantages(&[-6.0; 4]).unwrap();
+    let d = (model.sample(&low.obs, &noise, 10).unwrap()
+        - model.sample(&batch.obs, &noise, 10).unwrap())
+    .unwrap()
+    .abs()
+    .unwrap()
+    .max_all()
+    .unwrap()
+    .to_scalar::<f32>()
+    .unwrap();
+    assert!(d > 0.0, "the trained teacher ignores its reward condition");
+    let (student, sparams, report) = student_from_teacher(model, trainer.params()).unwrap();
+    assert_eq!(student.config().reward_condition.as_ref(), Some(&rc));
+    for name in &map {
+        assert!(report.copied.contains(name), "{name} not copied");
+        let bits = |p: &ParamStore| -> Vec<u32> {
+            p.var(name)
+                .unwrap()
+                .as_tensor()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+                .iter()
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&sparams), bits(trainer.params()), "{name}");
+    }
+    // a target outside [-c_A, c_A] is refused by name
+    let mut bad = student.config().clone();
+    bad.reward_condition = Some(RewardCondition {
+        c_a: 6.0,
+        target: vec![7.0; tasks],
+    });
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("reward_condition.target[0]"), "{err}");
 }

@@ -29,32 +29,38 @@ fn two_mode_cfg() -> ModelConfig {
 }
 
 fn batch(cfg: &ModelConfig, rng: &mut SeededRng, b: usize) -> Batch {
+    batch_and_modes(cfg, rng, b).0
+}
+
+/// A batch and each sample's mode (−1 or +1).
+fn batch_and_modes(cfg: &ModelConfig, rng: &mut SeededRng, b: usize) -> (Batch, Vec<f32>) {
     let mut actions = Vec::with_capacity(b * 2);
+    let mut modes = Vec::with_capacity(b);
     for _ in 0..b {
         let m = if rng.uniform() < 0.3 { -1.0 } else { 1.0 };
+        modes.push(m);
         let n = rng.normal_vec(2);
         actions.extend([m + 0.05 * n[0], m + 0.05 * n[1]]);
     }
     let dev = Device::Cpu;
-    Batch {
+    let batch = Batch {
         obs: ObsTensors {
             state: Tensor::zeros((b, 1), candle_core::DType::F32, &dev).unwrap(),
             object_pose: Some(Tensor::zeros((b, 1), candle_core::DType::F32, &dev).unwrap()),
             images: None,
             tactile: None,
             task: Tensor::zeros(b, candle_core::DType::U32, &dev).unwrap(),
+            advantage: None,
         },
         actions: Tensor::from_vec(actions, (b, cfg.chunk_len, 1), &dev).unwrap(),
         dof_mask: Tensor::ones((b, 1), candle_core::DType::F32, &dev).unwrap(),
         step_mask: None,
-    }
+    };
+    (batch, modes)
 }
 
-#[test]
-fn two_modes_with_weights_0_3_and_0_7_are_reproduced() {
-    let cfg = two_mode_cfg();
-    let (model, params) = FlowModel::init(&cfg, 0).unwrap();
-    let tc = TrainConfig {
+fn train_config() -> TrainConfig {
+    TrainConfig {
         optimizer: AdamWConfig {
             lr: 3e-3,
             decay_steps: 1000,
@@ -62,8 +68,74 @@ fn two_modes_with_weights_0_3_and_0_7_are_reproduced() {
             ..AdamWConfig::default()
         },
         ..TrainConfig::default()
+    }
+}
+
+/// Share of sampled chunks (8000) whose mean is above 0, for the batch's
+/// observations (its advantages, if any, condition the model).
+fn upper_share(model: &FlowModel, probe: &Batch) -> f64 {
+    let n = probe.len();
+    let mut rng = SeededRng::new(7);
+    let noise = Tensor::from_vec(rng.normal_vec(n * 2), (n, 2), &Device::Cpu).unwrap();
+    let a = model.sample(&probe.obs, &noise, 10).unwrap();
+    let a = a.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    a.chunks(2).filter(|c| c[0] + c[1] > 0.0).count() as f64 / n as f64
+}
+
+/// The reward as a condition (the paper's Fig. 1): the −1 mode plays the faulty
+/// demonstrations (advantage −6, the clip), the +1 mode the clean ones (advantages
+/// spread over [0, 1]). Asked for the target 0.7, the model keeps to the clean
+/// mode, where plain flow matching draws the faulty one 30% of the time; given
+/// −6 it draws the faulty one: the condition, not the weights, separates them.
+#[test]
+fn the_reward_condition_selects_the_clean_mode() {
+    let mut cfg = two_mode_cfg();
+    cfg.reward_condition = Some(RewardCondition {
+        c_a: 6.0,
+        target: vec![0.7],
+    });
+    let (model, params) = FlowModel::init(&cfg, 0).unwrap();
+    let mut trainer = Trainer::new(model, params, train_config()).unwrap();
+    let mut data_rng = SeededRng::new(42);
+    let advantages = |modes: &[f32], rng: &mut SeededRng| -> Vec<f32> {
+        modes
+            .iter()
+            .map(|&m| if m < 0.0 { -6.0 } else { rng.uniform() as f32 })
+            .collect()
     };
-    let mut trainer = Trainer::new(model, params, tc).unwrap();
+    for _ in 0..1000 {
+        let (b, modes) = batch_and_modes(&cfg, &mut data_rng, 128);
+        let a = advantages(&modes, &mut data_rng);
+        trainer
+            .train_step(&b.with_advantages(&a).unwrap(), None)
+            .unwrap();
+    }
+    let n = 8000;
+    let probe = batch(&cfg, &mut data_rng, n);
+    let asked = upper_share(trainer.model(), &probe);
+    let faulty = upper_share(
+        trainer.model(),
+        &probe.clone().with_advantages(&vec![-6.0; n]).unwrap(),
+    );
+    eprintln!("clean mode: {asked:.4} at the target, {faulty:.4} given A = -6");
+    assert!(
+        asked > 0.95,
+        "at the target only {asked:.3} of the chunks are in the clean mode (0.7 unconditioned)"
+    );
+    assert!(
+        faulty < 0.2,
+        "given A = -6, {faulty:.3} of the chunks are in the clean mode"
+    );
+    // a NaN advantage is refused by name
+    let err = probe.with_advantages(&vec![f32::NAN; n]).unwrap_err();
+    assert!(err.to_string().contains("advantages[0]"), "{err}");
+}
+
+#[test]
+fn two_modes_with_weights_0_3_and_0_7_are_reproduced() {
+    let cfg = two_mode_cfg();
+    let (model, params) = FlowModel::init(&cfg, 0).unwrap();
+    let mut trainer = Trainer::new(model, params, train_config()).unwrap();
     let mut data_rng = SeededRng::new(42);
     let mut losses = Vec::new();
     for _ in 0..1000 {
