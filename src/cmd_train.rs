@@ -78,9 +78,10 @@ pub struct TrainArgs {
     /// [w_min, w_max]; default 0.25).
     #[arg(long)]
     pub rwfm_alpha: Option<f64>,
-    /// Teacher: take the reward as a condition of the action expert (on), or only
-    /// weight the samples by it (off).
-    #[arg(long, default_value = "on")]
+    /// Teacher: also take the reward as a condition of the action expert (on; the
+    /// episode's score, asked for its 90th percentile when acting), or only weight
+    /// the samples by it (off; measured better, see policy/README.md).
+    #[arg(long, default_value = "off")]
     pub reward_condition: String,
     #[command(flatten)]
     pub common: LoopArgs,

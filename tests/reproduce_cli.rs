@@ -59,8 +59,69 @@ fn reproduce_tiny_writes_every_report() {
         md.contains("Kendall") && md.contains("w/ TD, async"),
         "{md}"
     );
+    // the default teacher weights its samples by the reward without taking it as a
+    // condition
+    let teacher: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("models/teacher.json")).unwrap()).unwrap();
+    assert!(
+        teacher["model"].get("reward_condition").is_none(),
+        "{teacher}"
+    );
     train_snapshots_noise_and_curves(&out);
+    reward_condition(&out);
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// `train --kind teacher --reward-condition on` writes one target per task (each a
+/// 90th percentile of clipped episode scores, so within ±c_A); `distill` reads the
+/// reward tables for it and the student keeps the condition; a bad value is named.
+fn reward_condition(out: &std::path::Path) {
+    let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
+    let teacher = |flag: &str| {
+        bin()
+            .args(["train", "--kind", "teacher", "--steps", "2", "--batch", "4"])
+            .args(["--reward-condition", flag])
+            .arg("--baseline")
+            .arg(out.join("models/baseline.safetensors"))
+            .arg("--dataset")
+            .arg(out.join("dataset"))
+            .arg("--out")
+            .arg(out.join("rc/t.safetensors"))
+            .output()
+            .unwrap()
+    };
+    let o = teacher("maybe");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--reward-condition `maybe`"),
+        "{err}"
+    );
+    let o = teacher("on");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(out.join("rc").join(f)).unwrap()).unwrap()
+    };
+    let rc = read("t.json")["model"]["reward_condition"].clone();
+    let targets = rc["target"].as_array().unwrap();
+    assert_eq!(targets.len(), 3, "{rc}");
+    assert!(
+        targets
+            .iter()
+            .all(|t| t.as_f64().unwrap().abs() <= rc["c_a"].as_f64().unwrap()),
+        "{rc}"
+    );
+    let o = bin()
+        .args(["distill", "--steps", "2", "--batch", "4", "--stride", "8"])
+        .arg("--teacher")
+        .arg(out.join("rc/t.safetensors"))
+        .arg("--dataset")
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join("rc/s.safetensors"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read("s.json")["model"]["reward_condition"], rc);
 }
 
 /// On the tiny dataset: `train --snapshot-every` keeps the checkpoints along the way,

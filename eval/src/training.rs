@@ -32,9 +32,9 @@ pub struct TrainEpisode {
     pub chunk_return: Option<Vec<f32>>,
     /// The episode's `R_episode`, when read.
     pub r_episode: Option<f32>,
-    /// Per frame: the advantage `A` of the reward tables (Eq. 15 over the whole
-    /// data set, within the task), when read.
-    pub advantage: Option<Vec<f32>>,
+    /// The episode's `z^epi` (Eq. 13 over the whole data set, within the task),
+    /// when read: the reward condition's input.
+    pub z_epi: Option<f32>,
 }
 
 /// A sample's address: (episode position in [`TrainSet::episodes`], frame).
@@ -187,17 +187,15 @@ pub fn read_train_set(
             } else {
                 None
             };
-            let (chunk_return, r_episode, advantage) = match &tables {
+            let (chunk_return, r_episode, z_epi) = match &tables {
                 Some(t) => {
                     let m = &ep.meta;
                     let from = m.dataset_from_index as usize;
                     let cr = t.steps[from..from + n].iter().map(|s| s.2 as f32).collect();
-                    let adv = t.steps[from..from + n].iter().map(|s| s.3 as f32).collect();
-                    let re = t
+                    let row = t
                         .episodes
                         .iter()
                         .find(|e| e.0 == m.episode_index)
-                        .map(|e| e.2 as f32)
                         .ok_or_else(|| {
                             DatasetError::Invalid(format!(
                                 "{}: the reward tables have no episode {}",
@@ -205,7 +203,7 @@ pub fn read_train_set(
                                 m.episode_index
                             ))
                         })?;
-                    (Some(cr), Some(re), Some(adv))
+                    (Some(cr), Some(row.2 as f32), Some(row.1 as f32))
                 }
                 None => (None, None, None),
             };
@@ -221,7 +219,7 @@ pub fn read_train_set(
                 images,
                 chunk_return,
                 r_episode,
-                advantage,
+                z_epi,
             });
         }
     }
@@ -281,14 +279,15 @@ impl TrainSet {
         Ok(s)
     }
 
-    /// The reward tables' advantages `A` of samples (the reward condition's inputs).
-    pub fn advantages(&self, idx: &[(usize, usize)]) -> Result<Vec<f32>, DatasetError> {
+    /// The reward condition's inputs of samples: their episodes' `z^epi`, clipped
+    /// to `±c_A` (see `haptic_policy::RewardCondition`).
+    pub fn reward_scores(&self, idx: &[(usize, usize)]) -> Result<Vec<f32>, DatasetError> {
+        let c_a = RwfmConfig::default().c_a as f32;
         idx.iter()
-            .map(|&(e, t)| {
+            .map(|&(e, _)| {
                 self.episodes[e]
-                    .advantage
-                    .as_ref()
-                    .map(|a| a[t])
+                    .z_epi
+                    .map(|z| z.clamp(-c_a, c_a))
                     .ok_or_else(|| {
                         DatasetError::Invalid(
                             "the training set was read without reward tables".into(),
@@ -298,15 +297,15 @@ impl TrainSet {
             .collect()
     }
 
-    /// The reward condition asked for when acting: per task, the advantage that
-    /// one training sample in ten of the task reaches (the 90th percentile, see
+    /// The reward condition asked for when acting: per task, the episode score
+    /// that one training sample in ten of the task reaches (the 90th percentile, see
     /// [`REWARD_TARGET_QUANTILE`]).
     pub fn reward_condition(
         &self,
         cfg: &ModelConfig,
         idx: &[(usize, usize)],
     ) -> Result<RewardCondition, DatasetError> {
-        let adv = self.advantages(idx)?;
+        let adv = self.reward_scores(idx)?;
         let mut target = Vec::with_capacity(cfg.tasks.len());
         for (task, tc) in cfg.tasks.iter().enumerate() {
             let mut a: Vec<f32> = idx
@@ -502,10 +501,15 @@ pub struct TrainOptions {
     pub rwfm_alpha: Option<f64>,
     /// A new teacher takes the reward as a condition of its action expert (see
     /// `haptic_policy::RewardCondition`); its student keeps the teacher's choice.
+    /// Off by default: measured at paper scale (validation seeds 2000-2019, 60
+    /// trials, noise 0.25), teachers trained 2000 steps from the same baseline
+    /// scored 8 of 60 conditioned on the episode score (12 asked for the median
+    /// score instead of the 90th percentile), 11 conditioned on the whole advantage,
+    /// against 22 with the weights alone (policy/README.md).
     pub reward_condition: bool,
 }
 
-/// The quantile of a task's training advantages that a reward-conditioned policy is
+/// The quantile of a task's training reward scores that a reward-conditioned policy is
 /// asked for when acting: high enough to mean "the better demonstrations", and
 /// reached by one sample in ten, so the model has seen thousands of samples near it
 /// (asking beyond the data's range would extrapolate the condition).
@@ -557,7 +561,7 @@ impl Default for TrainOptions {
             ema_decay: EMA_DECAY,
             gripper_loss_weight: 1.0,
             rwfm_alpha: None,
-            reward_condition: true,
+            reward_condition: false,
         }
     }
 }
@@ -585,8 +589,8 @@ fn noisy_batch_of(
     noise: Option<([f32; 2], &mut SeededRng)>,
 ) -> Result<Batch, DatasetError> {
     let mut samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
-    let advantages = match cfg.reward_condition {
-        Some(_) => Some(set.advantages(idx)?),
+    let scores = match cfg.reward_condition {
+        Some(_) => Some(set.reward_scores(idx)?),
         None => None,
     };
     if let Some((sigma, rng)) = noise
@@ -602,8 +606,8 @@ fn noisy_batch_of(
         }
     }
     let b = Batch::from_samples(&samples, cfg, &Device::Cpu).map_err(perr)?;
-    match advantages {
-        Some(a) => b.with_advantages(&a).map_err(perr),
+    match scores {
+        Some(a) => b.with_reward_scores(&a).map_err(perr),
         None => Ok(b),
     }
 }
@@ -895,7 +899,7 @@ pub fn distill(
             for (c, chunk) in set.samples.chunks(256).enumerate() {
                 let mut b = batch_of(&set, &cfg, chunk)?;
                 // the teacher acts as deployed: asked for its reward target
-                b.obs.advantage = None;
+                b.obs.reward_score = None;
                 let t = teacher_targets(&tm, &b.obs, &mut rng).map_err(perr)?;
                 let ids: Vec<u32> = (c * 256..c * 256 + chunk.len()).map(|i| i as u32).collect();
                 parts.push((ids, t));
@@ -949,7 +953,7 @@ pub fn distill(
         // as deployed (a reward-conditioned student is asked for its target, as the
         // teacher was for the targets)
         let mut obs = vb.obs.clone();
-        obs.advantage = None;
+        obs.reward_score = None;
         let pred = trainer
             .model()
             .sample(&obs, &noise, scfg.euler_steps)
@@ -1042,49 +1046,53 @@ mod tests {
         assert_eq!((c.ema_decay, c.gripper_loss_weight), (EMA_DECAY, 1.0));
     }
 
-    /// Per task, the target is the 90th percentile of that task's samples, the
-    /// other tasks' samples ignored; without reward tables the error says so.
+    /// Per task, the target is the 90th percentile of that task's samples' episode
+    /// scores (clipped to ±c_A), the other tasks' samples ignored; without reward
+    /// tables the error says so.
     #[test]
     fn reward_targets_are_each_tasks_90th_percentile() {
         let cfg = ModelConfig::so101(PolicyKind::Teacher, ObsMode::State);
-        let episode = |task: usize, adv: Option<Vec<f32>>| TrainEpisode {
+        let episode = |task: usize, z: Option<f32>| TrainEpisode {
             dataset: 0,
             episode_index: 0,
             task,
             instruction: String::new(),
-            state: vec![[0.0; 12]; 101],
-            action: vec![[0.0; 12]; 101],
-            object: vec![[0.0; ENV_STATE_DIM]; 101],
+            state: vec![[0.0; 12]; 10],
+            action: vec![[0.0; 12]; 10],
+            object: vec![[0.0; ENV_STATE_DIM]; 10],
             tactile: None,
             images: None,
             chunk_return: None,
             r_episode: None,
-            advantage: adv,
+            z_epi: z,
         };
-        // task 0: 0, 0.01, …, 1 (90th percentile 0.9); task 1: −6 everywhere but
-        // the first ten frames of a second episode at 2
-        let ramp: Vec<f32> = (0..101).map(|i| i as f32 / 100.0).collect();
-        let mut other = vec![-6.0; 101];
-        other[..10].fill(2.0);
+        // task 0: eleven episodes at z = 0, 0.1, …, 1 (90th percentile 0.9);
+        // task 1: nine over-squeezes at z = −30 (clipped to −6) and one at 2
+        let mut episodes: Vec<TrainEpisode> = (0..=10)
+            .map(|i| episode(0, Some(i as f32 / 10.0)))
+            .collect();
+        episodes.extend((0..9).map(|_| episode(1, Some(-30.0))));
+        episodes.push(episode(1, Some(2.0)));
+        episodes.push(episode(2, Some(0.25)));
         let set = TrainSet {
-            episodes: vec![
-                episode(0, Some(ramp)),
-                episode(1, Some(vec![-6.0; 101])),
-                episode(1, Some(other)),
-                episode(2, Some(vec![0.25; 101])),
-            ],
+            episodes,
             samples: vec![],
         };
-        let all: Vec<SampleAddr> = (0..4).flat_map(|e| (0..101).map(move |t| (e, t))).collect();
+        let all: Vec<SampleAddr> = (0..set.episodes.len())
+            .flat_map(|e| (0..10).map(move |t| (e, t)))
+            .collect();
         let rc = set.reward_condition(&cfg, &all).unwrap();
         assert_eq!(rc.c_a, 6.0);
         assert!((rc.target[0] - 0.9).abs() < 1e-6, "{:?}", rc.target);
-        // 10 of 202 task-1 samples at 2: the 90th percentile is still −6
         assert_eq!(rc.target[1], -6.0);
         assert_eq!(rc.target[2], 0.25);
+        assert_eq!(
+            set.reward_scores(&[(11, 3), (20, 0)]).unwrap(),
+            vec![-6.0, 2.0]
+        );
         // a task without samples, and samples without reward tables, are errors
         let msg = set
-            .reward_condition(&cfg, &all[..101])
+            .reward_condition(&cfg, &all[..110])
             .unwrap_err()
             .to_string();
         assert!(msg.contains("no training sample of task"), "{msg}");
@@ -1092,7 +1100,7 @@ mod tests {
             episodes: vec![episode(0, None)],
             samples: vec![],
         };
-        let msg = bare.advantages(&[(0, 3)]).unwrap_err().to_string();
+        let msg = bare.reward_scores(&[(0, 3)]).unwrap_err().to_string();
         assert!(msg.contains("without reward tables"), "{msg}");
     }
 

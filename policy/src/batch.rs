@@ -22,9 +22,10 @@ pub struct ObsTensors {
     pub tactile: Option<Tensor>,
     /// Task indices `[B]` (u32).
     pub task: Tensor,
-    /// Advantages `A_i` `[B, 1]` for a reward-conditioned model while it trains
-    /// (see [`crate::RewardCondition`]); `None` asks for the model's targets.
-    pub advantage: Option<Tensor>,
+    /// Reward scores `[B, 1]` (the episodes' `z^epi`) for a reward-conditioned
+    /// model while it trains (see [`crate::RewardCondition`]); `None` asks for the
+    /// model's targets.
+    pub reward_score: Option<Tensor>,
 }
 
 /// A training batch: observations, target chunks and masks.
@@ -71,24 +72,24 @@ impl Batch {
         })
     }
 
-    /// The batch with each sample's advantage `A_i` (one value per sample) as the
+    /// The batch with each sample's reward score (one value per sample) as the
     /// reward condition (see [`crate::RewardCondition`]).
-    pub fn with_advantages(mut self, advantages: &[f32]) -> Result<Self> {
+    pub fn with_reward_scores(mut self, scores: &[f32]) -> Result<Self> {
         let b = self.len();
-        if advantages.len() != b {
+        if scores.len() != b {
             return Err(PolicyError::bad_input(
-                "advantages",
-                format!("{} values for {b} samples", advantages.len()),
+                "reward_scores",
+                format!("{} values for {b} samples", scores.len()),
             ));
         }
-        if let Some(i) = advantages.iter().position(|a| !a.is_finite()) {
+        if let Some(i) = scores.iter().position(|a| !a.is_finite()) {
             return Err(PolicyError::bad_input(
-                format!("advantages[{i}]"),
+                format!("reward_scores[{i}]"),
                 "not a finite number",
             ));
         }
         let device = self.actions.device().clone();
-        self.obs.advantage = Some(Tensor::from_slice(advantages, (b, 1), &device)?);
+        self.obs.reward_score = Some(Tensor::from_slice(scores, (b, 1), &device)?);
         Ok(self)
     }
 }
@@ -215,7 +216,7 @@ impl ObsTensors {
             images,
             tactile,
             task: Tensor::from_vec(task, b, device)?,
-            advantage: None,
+            reward_score: None,
         })
     }
 }
@@ -353,8 +354,8 @@ impl ObsTensors {
                 &[b, TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS],
             )?;
         }
-        if self.advantage.is_some() {
-            check("obs.advantage", self.advantage.as_ref(), &[b, 1])?;
+        if self.reward_score.is_some() {
+            check("obs.reward_score", self.reward_score.as_ref(), &[b, 1])?;
         }
         Ok(())
     }

@@ -330,18 +330,23 @@ pub struct ModelConfig {
 }
 
 /// The paper's Fig. 1: "this reward is passed as an additional condition directly
-/// into SA-RWFM action expert". The condition is a sample's advantage `A_i`
-/// (Eq. 15, normalised over the whole data set within its task, the reward tables'
-/// `advantage` column), fed as `A_i / c_A ∈ [-1, 1]` through a zero-initialised
-/// linear map added to the context (so a teacher starts as its baseline). While
-/// training, each sample carries its own `A_i`; when acting, the model is given
-/// `target[task]`: the policy is asked for its high-reward behaviour.
+/// into SA-RWFM action expert". The condition is the sample's episode score: the
+/// robust z-score `z^epi` of its `R_episode` within the task over the whole data
+/// set (Eq. 13, the reward tables' `z_epi`), clipped to `±c_A` and fed as
+/// `z / c_A ∈ [-1, 1]` through a zero-initialised linear map added to the context
+/// (so a teacher starts as its baseline). While training, each sample carries its
+/// episode's score; when acting, the model is given `target[task]`: the policy is
+/// asked for its high-reward behaviour. Why the episode's score and not the whole
+/// advantage `A_i` (Eq. 15): the chunk part of `A_i` changes with the phase of the
+/// task (approach, grasp, carry), so a constant target tells the model a phase it
+/// is not in; conditioned on `A_i`, a teacher scored 11 of 60 validation trials
+/// against 22 for the weights alone (policy/README.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardCondition {
     /// The advantage clip `c_A` that scales the input (6).
     pub c_a: f32,
-    /// Per task (the model's task order): the advantage asked for when acting.
+    /// Per task (the model's task order): the episode score asked for when acting.
     pub target: Vec<f32>,
 }
 

@@ -253,7 +253,7 @@ impl FlowModel {
             .forward(&Tensor::cat(&[&obs_feat, &task, &tokens], 1)?)?;
         match (&self.reward, &self.cfg.reward_condition) {
             (Some((map, targets)), Some(rc)) => {
-                let a = match &obs.advantage {
+                let a = match &obs.reward_score {
                     Some(a) => (a / f64::from(rc.c_a))?.clamp(-1.0f32, 1.0f32)?,
                     None => targets.index_select(&obs.task, 0)?,
                 };

@@ -312,7 +312,7 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     let ab = baseline.sample(&batch.obs, &noise, 10).unwrap();
     for adv in [None, Some(-6.0f32), Some(3.0)] {
         let b = match adv {
-            Some(a) => batch.clone().with_advantages(&[a; 4]).unwrap(),
+            Some(a) => batch.clone().with_reward_scores(&[a; 4]).unwrap(),
             None => batch.clone(),
         };
         let at = teacher.sample(&b.obs, &noise, 10).unwrap();
@@ -333,13 +333,13 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     };
     let b = batch
         .clone()
-        .with_advantages(&[1.0, 0.5, -6.0, 2.0])
+        .with_reward_scores(&[1.0, 0.5, -6.0, 2.0])
         .unwrap();
     for _ in 0..3 {
         trainer.rwfm_step(&b, &scores).unwrap();
     }
     let model = trainer.model();
-    let low = batch.clone().with_advantages(&[-6.0; 4]).unwrap();
+    let low = batch.clone().with_reward_scores(&[-6.0; 4]).unwrap();
     let d = (model.sample(&low.obs, &noise, 10).unwrap()
         - model.sample(&batch.obs, &noise, 10).unwrap())
     .unwrap()

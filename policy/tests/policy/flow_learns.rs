@@ -50,7 +50,7 @@ fn batch_and_modes(cfg: &ModelConfig, rng: &mut SeededRng, b: usize) -> (Batch, 
             images: None,
             tactile: None,
             task: Tensor::zeros(b, candle_core::DType::U32, &dev).unwrap(),
-            advantage: None,
+            reward_score: None,
         },
         actions: Tensor::from_vec(actions, (b, cfg.chunk_len, 1), &dev).unwrap(),
         dof_mask: Tensor::ones((b, 1), candle_core::DType::F32, &dev).unwrap(),
@@ -107,7 +107,7 @@ fn the_reward_condition_selects_the_clean_mode() {
         let (b, modes) = batch_and_modes(&cfg, &mut data_rng, 128);
         let a = advantages(&modes, &mut data_rng);
         trainer
-            .train_step(&b.with_advantages(&a).unwrap(), None)
+            .train_step(&b.with_reward_scores(&a).unwrap(), None)
             .unwrap();
     }
     let n = 8000;
@@ -115,7 +115,7 @@ fn the_reward_condition_selects_the_clean_mode() {
     let asked = upper_share(trainer.model(), &probe);
     let faulty = upper_share(
         trainer.model(),
-        &probe.clone().with_advantages(&vec![-6.0; n]).unwrap(),
+        &probe.clone().with_reward_scores(&vec![-6.0; n]).unwrap(),
     );
     eprintln!("clean mode: {asked:.4} at the target, {faulty:.4} given A = -6");
     assert!(
@@ -127,8 +127,8 @@ fn the_reward_condition_selects_the_clean_mode() {
         "given A = -6, {faulty:.3} of the chunks are in the clean mode"
     );
     // a NaN advantage is refused by name
-    let err = probe.with_advantages(&vec![f32::NAN; n]).unwrap_err();
-    assert!(err.to_string().contains("advantages[0]"), "{err}");
+    let err = probe.with_reward_scores(&vec![f32::NAN; n]).unwrap_err();
+    assert!(err.to_string().contains("reward_scores[0]"), "{err}");
 }
 
 #[test]
