@@ -95,3 +95,28 @@ pub fn flat(params: &ParamStore) -> Vec<(String, Vec<f32>)> {
         })
         .collect()
 }
+
+/// `max |a − b|` over every element (the tensors' shapes must match).
+pub fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// Sets the velocity network's output layer, which starts at zero, to `scale ×
+/// N(0, 1)` values drawn from `seed`, so that sampled actions depend on the weights.
+pub fn randomize_output_layer(params: &ParamStore, seed: u64, scale: f64) {
+    let v = params.var("velocity.output.weight").unwrap();
+    let t = candle_core::Tensor::from_vec(
+        SeededRng::new(seed).normal_vec(v.elem_count()),
+        v.shape(),
+        v.device(),
+    )
+    .unwrap();
+    v.set(&(t * scale).unwrap()).unwrap();
+}

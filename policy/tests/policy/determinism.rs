@@ -2,7 +2,7 @@
 
 use haptic_policy::*;
 
-use crate::common::{flat, random_obs, tiny_cfg};
+use crate::common::{flat, random_obs, randomize_output_layer, tiny_cfg};
 
 #[test]
 fn same_seed_same_weights_and_samples_other_seed_differs() {
@@ -24,15 +24,7 @@ fn same_seed_same_weights_and_samples_other_seed_differs() {
         // the output layer starts at zero: perturb weights identically so samples
         // depend on them
         for p in [&p1, &p2] {
-            let v = p.var("velocity.output.weight").unwrap();
-            let n = v.elem_count();
-            let t = candle_core::Tensor::from_vec(
-                SeededRng::new(1).normal_vec(n),
-                v.shape(),
-                v.device(),
-            )
-            .unwrap();
-            v.set(&(t * 0.1).unwrap()).unwrap();
+            randomize_output_layer(p, 1, 0.1);
         }
         let obs = random_obs(&cfg, &mut SeededRng::new(3), 2);
         let mut a = FlowPolicy::new(m1, p1, 77);

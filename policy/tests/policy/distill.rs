@@ -6,7 +6,7 @@ use haptic_policy::distill::*;
 use haptic_policy::model::{REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
 use haptic_policy::*;
 
-use crate::common::{flat, random_batch, tiny_cfg};
+use crate::common::{flat, max_abs_diff, random_batch, randomize_output_layer, tiny_cfg};
 
 /// A teacher made from a baseline and trained a few SA-RWFM steps, so that every
 /// tensor (tactile columns included) holds non-trivial values.
@@ -32,15 +32,7 @@ fn trained_teacher() -> (FlowModel, ParamStore) {
 fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
     let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
     let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
-    // give the zero-initialised output layer values, so actions depend on the weights
-    let v = bparams.var("velocity.output.weight").unwrap();
-    let t = Tensor::from_vec(
-        SeededRng::new(5).normal_vec(v.elem_count()),
-        v.shape(),
-        &Device::Cpu,
-    )
-    .unwrap();
-    v.set(&(t * 0.05).unwrap()).unwrap();
+    randomize_output_layer(&bparams, 5, 0.05);
     let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None).unwrap();
     let w_t = tparams.var(STATE_PROJ_WEIGHT).unwrap();
     assert_eq!(w_t.dims(), &[32, 134], "W_T ∈ R^{{32×134}}");
@@ -71,14 +63,7 @@ fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
     .unwrap();
     let at = teacher.sample(&batch.obs, &noise, 10).unwrap();
     let ab = baseline.sample(&batch.obs, &noise, 10).unwrap();
-    let diff = (at - ab)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let diff = max_abs_diff(&at, &ab);
     assert!(
         diff < 1e-3,
         "teacher and baseline differ by {diff} (degrees)"
@@ -279,14 +264,7 @@ pub fn tempdir(name: &str) -> TempDir {
 fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
     let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
-    let v = bparams.var("velocity.output.weight").unwrap();
-    let t = Tensor::from_vec(
-        SeededRng::new(5).normal_vec(v.elem_count()),
-        v.shape(),
-        &Device::Cpu,
-    )
-    .unwrap();
-    v.set(&(t * 0.05).unwrap()).unwrap();
+    randomize_output_layer(&bparams, 5, 0.05);
     let tasks = bcfg.tasks.len();
     let rc = RewardCondition {
         c_a: 6.0,
@@ -316,8 +294,7 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
             None => batch.clone(),
         };
         let at = teacher.sample(&b.obs, &noise, 10).unwrap();
-        let d = (at - &ab).unwrap().abs().unwrap().max_all().unwrap();
-        let d = d.to_scalar::<f32>().unwrap();
+        let d = max_abs_diff(&at, &ab);
         assert!(
             d < 1e-3,
             "advantage {adv:?}: teacher and baseline differ by {d}"
@@ -340,15 +317,10 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     }
     let model = trainer.model();
     let low = batch.clone().with_reward_scores(&[-6.0; 4]).unwrap();
-    let d = (model.sample(&low.obs, &noise, 10).unwrap()
-        - model.sample(&batch.obs, &noise, 10).unwrap())
-    .unwrap()
-    .abs()
-    .unwrap()
-    .max_all()
-    .unwrap()
-    .to_scalar::<f32>()
-    .unwrap();
+    let d = max_abs_diff(
+        &model.sample(&low.obs, &noise, 10).unwrap(),
+        &model.sample(&batch.obs, &noise, 10).unwrap(),
+    );
     assert!(d > 0.0, "the trained teacher ignores its reward condition");
     let (student, sparams, report) = student_from_teacher(model, trainer.params()).unwrap();
     assert_eq!(student.config().reward_condition.as_ref(), Some(&rc));

@@ -4,7 +4,7 @@ use candle_core::{Device, Tensor};
 use haptic_policy::checkpoint::{LIVE_FILE, WEIGHTS_FILE, read_meta};
 use haptic_policy::*;
 
-use crate::common::{flat, random_batch, random_obs, tiny_cfg};
+use crate::common::{flat, max_abs_diff, random_batch, random_obs, tiny_cfg};
 use crate::distill::tempdir;
 
 /// `tiny_cfg` with the grippers (values 5 and 11) relative to the state, their
@@ -42,14 +42,7 @@ fn relative_values_are_deltas_to_the_state_and_come_back_exactly() {
         assert!((v - want).abs() < 1e-6, "value {j}: {v} against {want}");
     }
     let back = model.denormalize_actions(&x, &q).unwrap();
-    let diff = (back - &a)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let diff = max_abs_diff(&back, &a);
     assert!(diff < 1e-5, "round trip off by {diff}");
 }
 
