@@ -240,9 +240,10 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
         // the slip flag rarely fires on a clean grasp (at most one of the four)
         assert!(clean.slip_flag_share <= 0.25, "{task}: {clean:?}");
     }
-    // ... and fires on the under-grip jars and waffles that slide out (the eggs sag out
-    // too gently for the paper's rule: README, "What the pads see")
-    for task in ["jar", "waffles"] {
+    // ... and fires on the under-grip objects that slide out, the eggs included: they
+    // sag out below the force-drop threshold, and leave the closed grip
+    // (`slip_on_contact_loss`)
+    for task in ["jar", "waffles", "egg"] {
         let under = &touch.tasks[task].kinds["under-grip"];
         assert!(under.slip_flag_share >= 0.5, "{task}: {under:?}");
     }

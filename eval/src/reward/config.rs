@@ -88,6 +88,15 @@ q_d_f = 0.9999
 # that a noiseless, steady grasp does not turn every tiny wobble into slip.
 min_c_op = 0.05
 min_d_f = 0.01
+# An object that leaves both pads while the gripper stays closed has slid out of the
+# grasp: the whole load drops, the limit case of the force-drop rule. That rule's d_f is
+# absolute and calibrated on steady grips of a few newtons, so an under-gripped object
+# carrying a fraction of a newton slides out in steps far below it (the twin's
+# under-grip eggs: 0.004-0.02 of mean force, losing a fifth a frame, against d_f =
+# 0.054; 5 of 15 flagged). When true, the last holding step before such a loss of
+# contact counts as slip (so slip still implies h_t = 1). A release opens the gripper
+# first and is no slip.
+slip_on_contact_loss = true
 
 # ---- per-step reward r_t (weights of the six penalty terms) -------------------------------
 # Chosen so that a severe violation (twice the threshold for f and c, 1.5x for p) costs
@@ -143,6 +152,9 @@ pub struct RewardConfig {
     pub holding_min_sides: u8,
     /// ... for at least this many consecutive frames (1: from the first such frame).
     pub holding_dwell: u32,
+    /// The last holding step before both pads lose contact with the gripper still
+    /// closed counts as slip (the object slid out of the grasp).
+    pub slip_on_contact_loss: bool,
     /// Gripper closed: command below the measured position by more than this (0..100).
     pub gripper_lead: f64,
     /// The paper's ε in the concentration and CoP denominators (normalised units).
@@ -223,6 +235,7 @@ impl Default for RewardConfig {
             calibrate_per_task: true,
             holding_min_sides: 1,
             holding_dwell: 6,
+            slip_on_contact_loss: true,
             gripper_lead: -1.0,
             eps: 1e-6,
             q_f_min: 0.05,

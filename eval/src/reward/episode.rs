@@ -107,7 +107,23 @@ pub struct EpisodeScore {
 pub fn score_episode(ep: &EpisodeInput, cfg: &RewardConfig, cal: &Calibration) -> EpisodeScore {
     let mut steps: Vec<StepScore> = Vec::with_capacity(ep.len());
     let mut prev: Option<StepContact> = None;
-    for contact in episode_contacts(&ep.tactile, &ep.gripper_closed, cal.scale, cfg) {
+    for (t, contact) in episode_contacts(&ep.tactile, &ep.gripper_closed, cal.scale, cfg)
+        .into_iter()
+        .enumerate()
+    {
+        // the object left both pads while the gripper stayed closed: the last holding
+        // step slipped (see `RewardConfig::slip_on_contact_loss`)
+        if cfg.slip_on_contact_loss
+            && ep.gripper_closed[t]
+            && !contact.active.iter().any(|&a| a)
+            && let Some(last) = steps.last_mut()
+            && last.contact.holding
+            && !last.slip
+        {
+            last.slip = true;
+            last.terms = step_terms(&last.contact, true, cal);
+            last.r = last.terms.reward();
+        }
         let slip = is_slip(&side_deltas(prev.as_ref(), &contact), cal);
         let terms = step_terms(&contact, slip, cal);
         steps.push(StepScore {

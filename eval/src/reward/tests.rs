@@ -135,6 +135,43 @@ fn slip_needs_two_holding_steps_and_a_real_jump() {
     assert!(!slip_at_1(swap, vec![true, true]));
 }
 
+/// An under-gripped object slides out in steps below `d_f` and then leaves both pads
+/// with the gripper still closed: the last holding step is slip (and pays λ_slip);
+/// a release (the gripper opens first) and the rule switched off are not.
+#[test]
+fn an_object_leaving_the_closed_grip_slipped() {
+    let cal = hand_calibration();
+    let frames = vec![
+        [uniform(0.25), uniform(0.25)],
+        [uniform(0.22), uniform(0.22)],
+        [uniform(0.2), uniform(0.2)],
+        [EMPTY, EMPTY],
+        [EMPTY, EMPTY],
+    ];
+    let slips = |closed: Vec<bool>, cfg: &RewardConfig| -> Vec<bool> {
+        let sc = score_episode(&episode(frames.clone(), closed), cfg, &cal);
+        sc.steps.iter().map(|s| s.slip).collect()
+    };
+    let cfg = test_config();
+    assert_eq!(
+        slips(vec![true; 5], &cfg),
+        [false, false, true, false, false]
+    );
+    let sc = score_episode(&episode(frames.clone(), vec![true; 5]), &cfg, &cal);
+    assert_eq!(sc.steps[2].terms.slip, 13.0);
+    assert!(sc.steps[2].contact.holding, "slip implies h_t = 1");
+    // a release: the gripper opens as the pads come free
+    assert_eq!(
+        slips(vec![true, true, true, false, false], &cfg),
+        [false; 5]
+    );
+    let off = RewardConfig {
+        slip_on_contact_loss: false,
+        ..test_config()
+    };
+    assert_eq!(slips(vec![true; 5], &off), [false; 5]);
+}
+
 #[test]
 fn risk_is_p95_of_holding_exceedance_plus_slip_rate() {
     // e from the force alone: p_max, c_max out of reach
