@@ -227,14 +227,7 @@ impl Probe {
     /// Sets the pressing force (N, downwards) and the indenter's target position on
     /// the pad (m; x along the columns, y towards row 0, from the pad centre).
     pub fn set(&mut self, force_n: f64, offset: [f64; 2]) -> Result<()> {
-        if !(0.0..=MAX_FORCE_N).contains(&force_n) {
-            return Err(SimError::Invalid {
-                what: "probe force".into(),
-                message: format!(
-                    "{force_n} N is outside [0, {MAX_FORCE_N}] N (the pad's slide bottoms out at {MAX_FORCE_N} N)"
-                ),
-            });
-        }
+        check_force(force_n)?;
         if offset.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Invalid {
                 what: "probe offset".into(),
@@ -279,6 +272,9 @@ impl Probe {
         offset: [f64; 2],
         cfg: TactileConfig,
     ) -> Result<TactileFrame> {
+        // checked before the ramp, so the error names the force asked for, not a
+        // ramp step's fraction of it
+        check_force(force_n)?;
         let mut p = Probe::new(shape, cfg)?;
         p.place(offset);
         let ramp = (RAMP_S / p.twin.timestep()).round() as usize;
@@ -301,6 +297,19 @@ impl Probe {
         }
         Ok(frame)
     }
+}
+
+/// A pressing force the probe can apply: in `[0, MAX_FORCE_N]` N (NaN refused).
+fn check_force(force_n: f64) -> Result<()> {
+    if !(0.0..=MAX_FORCE_N).contains(&force_n) {
+        return Err(SimError::Invalid {
+            what: "probe force".into(),
+            message: format!(
+                "{force_n} N is outside [0, {MAX_FORCE_N}] N (the pad's slide bottoms out at {MAX_FORCE_N} N)"
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Converts a position on the pad grid (x along the columns, y towards row 0, m from

@@ -178,6 +178,8 @@ fn probe_refuses_forces_it_cannot_apply() {
             .unwrap_or_else(|| panic!("{f} N accepted"))
             .to_string();
         assert!(e.contains("probe force") && e.contains("100"), "{f}: {e}");
+        // the message names the force asked for
+        assert!(e.contains(&format!("{f} N")), "{f}: {e}");
     }
 }
 
