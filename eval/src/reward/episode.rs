@@ -107,9 +107,8 @@ pub struct EpisodeScore {
 pub fn score_episode(ep: &EpisodeInput, cfg: &RewardConfig, cal: &Calibration) -> EpisodeScore {
     let mut steps: Vec<StepScore> = Vec::with_capacity(ep.len());
     let mut prev: Option<StepContact> = None;
-    for (t, contact) in episode_contacts(&ep.tactile, &ep.gripper_closed, cal.scale, cfg)
-        .into_iter()
-        .enumerate()
+    for (t, contact) in
+        episode_contacts(&ep.tactile, &ep.gripper_closed, cal.scale, cfg).enumerate()
     {
         // the object left both pads while the gripper stayed closed: the last holding
         // step slipped (see `RewardConfig::slip_on_contact_loss`)
