@@ -220,7 +220,14 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         a.alpha_d,
         &options(&a.common, false)?,
         training::DistillProgress {
-            on_stage: &mut |stage| pb.println(stage),
+            // a hidden bar (stderr not a terminal) drops `println`: say it plainly
+            on_stage: &mut |stage| {
+                if pb.is_hidden() {
+                    eprintln!("{stage}");
+                } else {
+                    pb.println(stage);
+                }
+            },
             on_targets: &mut |done, total| {
                 pb.set_message(format!("stage 1: teacher targets {done}/{total}"))
             },

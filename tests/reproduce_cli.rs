@@ -120,7 +120,10 @@ fn reward_condition(out: &std::path::Path) {
         .arg(out.join("rc/s.safetensors"))
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // without a terminal the progress bar hides, but the stages are still said
+    assert!(err.contains("stage 1") && err.contains("stage 3"), "{err}");
     assert_eq!(read("s.json")["model"]["reward_condition"], rc);
 }
 
