@@ -220,14 +220,9 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         a.alpha_d,
         &options(&a.common, false)?,
         training::DistillProgress {
-            // a hidden bar (stderr not a terminal) drops `println`: say it plainly
-            on_stage: &mut |stage| {
-                if pb.is_hidden() {
-                    eprintln!("{stage}");
-                } else {
-                    pb.println(stage);
-                }
-            },
+            // `suspend` clears a drawn bar for the line and still prints when the bar
+            // is hidden (stderr not a terminal), where `println` would drop it
+            on_stage: &mut |stage| pb.suspend(|| eprintln!("{stage}")),
             on_targets: &mut |done, total| {
                 pb.set_message(format!("stage 1: teacher targets {done}/{total}"))
             },

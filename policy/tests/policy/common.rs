@@ -120,3 +120,18 @@ pub fn randomize_output_layer(params: &ParamStore, seed: u64, scale: f64) {
     .unwrap();
     v.set(&(t * scale).unwrap()).unwrap();
 }
+
+/// The bits of parameter `name`'s values, flattened (for bit-for-bit comparisons).
+pub fn param_bits(params: &ParamStore, name: &str) -> Vec<u32> {
+    params
+        .var(name)
+        .unwrap()
+        .as_tensor()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap()
+        .iter()
+        .map(|x| x.to_bits())
+        .collect()
+}

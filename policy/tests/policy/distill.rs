@@ -6,7 +6,9 @@ use haptic_policy::distill::*;
 use haptic_policy::model::{REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
 use haptic_policy::*;
 
-use crate::common::{flat, max_abs_diff, random_batch, randomize_output_layer, tiny_cfg};
+use crate::common::{
+    flat, max_abs_diff, param_bits, random_batch, randomize_output_layer, tiny_cfg,
+};
 
 /// A teacher made from a baseline and trained a few SA-RWFM steps, so that every
 /// tensor (tactile columns included) holds non-trivial values.
@@ -103,17 +105,11 @@ fn stage2_copies_everything_but_the_tactile_encoder_and_slices_w() {
         w_t.iter().any(|r| r[6..].iter().any(|&x| x != 0.0)),
         "teacher learned tactile columns"
     );
-    let bias = |p: &ParamStore| -> Vec<u32> {
-        p.var(STATE_PROJ_BIAS)
-            .unwrap()
-            .as_tensor()
-            .to_vec1::<f32>()
-            .unwrap()
-            .iter()
-            .map(|x| x.to_bits())
-            .collect()
-    };
-    assert_eq!(bias(&sparams), bias(&tparams), "b_S = b_T bit for bit");
+    assert_eq!(
+        param_bits(&sparams, STATE_PROJ_BIAS),
+        param_bits(&tparams, STATE_PROJ_BIAS),
+        "b_S = b_T bit for bit"
+    );
     // every other tensor identical; the tactile encoder is the only thing left out
     let t_all = flat(&tparams);
     let s_all = flat(&sparams);
@@ -326,19 +322,11 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     assert_eq!(student.config().reward_condition.as_ref(), Some(&rc));
     for name in &map {
         assert!(report.copied.contains(name), "{name} not copied");
-        let bits = |p: &ParamStore| -> Vec<u32> {
-            p.var(name)
-                .unwrap()
-                .as_tensor()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap()
-                .iter()
-                .map(|x| x.to_bits())
-                .collect()
-        };
-        assert_eq!(bits(&sparams), bits(trainer.params()), "{name}");
+        assert_eq!(
+            param_bits(&sparams, name),
+            param_bits(trainer.params(), name),
+            "{name}"
+        );
     }
     // a target outside [-c_A, c_A] is refused by name
     let mut bad = student.config().clone();
