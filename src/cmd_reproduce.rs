@@ -32,7 +32,7 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// tiny (minutes, for CI: 3 episodes a task, a few training steps, 2 trials) or
-    /// paper (310 episodes, 2000 steps a model, 20 trials).
+    /// paper (310 episodes; baseline and teacher 4000 optimizer steps, student 2000; 20 trials).
     #[arg(long, default_value = "tiny")]
     pub scale: String,
     #[arg(long, default_value_t = 0)]
@@ -47,8 +47,11 @@ pub struct ReproduceArgs {
 
 struct Scale {
     spec: GenerateSpec,
-    /// Optimizer steps of the baseline, and of the teacher and the student each.
+    /// Optimizer steps of the baseline, of the teacher (with the steps its learning
+    /// rate decays over; the rest run at the floor) and of the student.
     baseline_steps: u64,
+    teacher_steps: u64,
+    teacher_decay_steps: u64,
     steps: u64,
     batch: usize,
     stride: usize,
@@ -72,6 +75,8 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
                 ..GenerateSpec::paper(seed)
             },
             baseline_steps: 20,
+            teacher_steps: 20,
+            teacher_decay_steps: 20,
             steps: 20,
             batch: 16,
             stride: 8,
@@ -82,8 +87,13 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
             spec: GenerateSpec::paper(seed),
             // the baseline at 2000 steps scored 0 of 60 validation trials, at 4000
             // 25 of 60 (seeds 2000-2019, policy/README.md); the teacher and the
-            // student start from trained weights and take 2000 each
+            // student start from trained weights. The teacher's learning rate
+            // decays over 2000 steps and 2000 more run at its floor: 48.3% on the
+            // test seeds 1000-1019 against 41.7% stopped at 2000 (validation 26
+            // against 22 of 60); the student takes 2000
             baseline_steps: 4000,
+            teacher_steps: 4000,
+            teacher_decay_steps: 2000,
             steps: 2000,
             batch: 64,
             stride: 1,
@@ -201,17 +211,25 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     )?;
     pb.finish_and_clear();
     stage(
-        &format!("training the SA-RWFM teacher ({} steps)", sc.steps),
+        &format!(
+            "training the SA-RWFM teacher ({} steps, the learning rate decaying over {})",
+            sc.teacher_steps, sc.teacher_decay_steps
+        ),
         t0,
     );
-    let pb = bar(sc.steps)?;
+    let pb = bar(sc.teacher_steps)?;
     training::train(
         PolicyKind::Teacher,
         ObsMode::State,
         &datasets,
         Some(&path("baseline")),
         &path("teacher"),
-        &opts,
+        &TrainOptions {
+            steps: sc.teacher_steps,
+            save_every: sc.teacher_steps,
+            decay_steps: Some(sc.teacher_decay_steps),
+            ..opts.clone()
+        },
         &mut on_step(&pb),
     )?;
     pb.finish_and_clear();
@@ -280,12 +298,14 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     // 7. our tables beside the paper's
     let mut md = String::new();
     md.push_str(&format!(
-        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher and student {} each; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student {}; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
         a.scale,
         a.seed,
         ds.info().total_episodes,
         ds.info().total_frames,
         sc.baseline_steps,
+        sc.teacher_steps,
+        sc.teacher_decay_steps,
         sc.steps,
         sc.distill_stride,
         sc.trials,

@@ -57,6 +57,10 @@ pub struct LoopArgs {
     /// Weight of the grippers' terms in the flow-matching loss (the arm joints' are 1).
     #[arg(long, default_value_t = 1.0)]
     pub gripper_weight: f64,
+    /// Let the learning rate's schedule (warm-up, cosine decay to a tenth) span this
+    /// many steps and stay at its floor for the rest (default: all --steps).
+    #[arg(long)]
+    pub decay_steps: Option<u64>,
 }
 
 /// `haptic-twin train`.
@@ -114,6 +118,7 @@ fn options(a: &LoopArgs, resume: bool) -> Result<TrainOptions> {
         relative: training::RelativeActions::parse(&a.relative)?,
         ema_decay: a.ema,
         gripper_loss_weight: a.gripper_weight,
+        decay_steps: a.decay_steps,
         ..TrainOptions::default()
     })
 }

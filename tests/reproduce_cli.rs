@@ -67,6 +67,13 @@ fn reproduce_tiny_writes_every_report() {
         teacher["model"].get("reward_condition").is_none(),
         "{teacher}"
     );
+    // the teacher's learning rate decays over the scale's teacher_decay_steps
+    assert!(
+        teacher["train"]["config"]["optimizer"]["decay_steps"]
+            .as_u64()
+            .is_some_and(|d| d > 0),
+        "{teacher}"
+    );
     train_snapshots_noise_and_curves(&out);
     reward_condition(&out);
     std::fs::remove_dir_all(&out).ok();
@@ -204,6 +211,25 @@ fn train_snapshots_noise_and_curves(out: &std::path::Path) {
         );
         assert!(!err.contains("panicked"), "{err}");
     }
+    // a schedule shorter than the run: the learning rate reaches its floor (a tenth)
+    // after --decay-steps and stays there; 0 steps is refused by name
+    let o = train(&["--decay-steps", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("snap/b.loss.csv")).unwrap();
+    let lr: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(7).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(lr.len(), 4, "{csv}");
+    assert!(lr[0] > 5e-4, "{csv}");
+    assert!(lr[2..].iter().all(|v| (v - 1e-4).abs() < 1e-9), "{csv}");
+    let o = train(&["--decay-steps", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("decay steps") && !err.contains("panicked"),
+        "{err}"
+    );
     let success = out.join("snap/success.csv");
     std::fs::write(&success, "step,successes,trials\n2,0,2\n4,1,2\n").unwrap();
     let png = out.join("snap/curve.png");

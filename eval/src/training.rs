@@ -507,6 +507,12 @@ pub struct TrainOptions {
     /// score instead of the 90th percentile), 11 conditioned on the whole advantage,
     /// against 22 with the weights alone (policy/README.md).
     pub reward_condition: bool,
+    /// The learning rate's schedule (warm-up, then cosine decay to a tenth) spans this
+    /// many steps and stays at its floor after them; `None`: all of `steps`. Measured
+    /// at paper scale: a teacher decayed over 2000 steps and trained 2000 more at the
+    /// floor scored 48.3% on the test seeds against 41.7% stopped at 2000
+    /// (policy/README.md).
+    pub decay_steps: Option<u64>,
 }
 
 /// The quantile of a task's training reward scores that a reward-conditioned policy is
@@ -562,6 +568,7 @@ impl Default for TrainOptions {
             gripper_loss_weight: 1.0,
             rwfm_alpha: None,
             reward_condition: false,
+            decay_steps: None,
         }
     }
 }
@@ -631,6 +638,11 @@ fn check_options(opts: &TrainOptions) -> Result<(), DatasetError> {
         return Err(DatasetError::Invalid(format!(
             "state noise {s} is not a standard deviation (a finite number >= 0, in degrees or gripper units)"
         )));
+    }
+    if opts.decay_steps == Some(0) {
+        return Err(DatasetError::Invalid(
+            "decay steps 0: the learning-rate schedule needs at least one step".into(),
+        ));
     }
     Ok(())
 }
@@ -795,8 +807,9 @@ fn log_step(
     Ok(())
 }
 
-/// Linear warm-up over the first 5% of the steps (at most 200), then cosine decay
-/// to a tenth of the learning rate at the last step (SmolVLA's schedule shape).
+/// Linear warm-up over the first 5% of the schedule's steps (at most 200), then cosine
+/// decay to a tenth of the learning rate at its last step (SmolVLA's schedule shape);
+/// the schedule spans `decay_steps` or, without it, all the steps.
 fn train_config(opts: &TrainOptions) -> TrainConfig {
     let mut c = TrainConfig {
         seed: opts.seed,
@@ -804,10 +817,11 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
         gripper_loss_weight: opts.gripper_loss_weight,
         ..TrainConfig::default()
     };
-    let warmup = (opts.steps / 20).min(200);
+    let horizon = opts.decay_steps.unwrap_or(opts.steps);
+    let warmup = (horizon / 20).min(200);
     c.optimizer.lr = opts.lr;
     c.optimizer.lr_warmup_steps = warmup;
-    c.optimizer.decay_steps = opts.steps.saturating_sub(warmup);
+    c.optimizer.decay_steps = horizon.saturating_sub(warmup);
     c.optimizer.min_lr = opts.lr / 10.0;
     if let Some(a) = opts.rwfm_alpha {
         c.rwfm.alpha = a;
@@ -1041,6 +1055,17 @@ mod tests {
         assert_eq!(c.rwfm.alpha, 1.0);
         assert_eq!(c.optimizer.lr_warmup_steps, 200);
         assert_eq!(c.optimizer.decay_steps, 3800);
+        // a schedule shorter than the run: decayed by step 2000, at the floor after
+        let c = train_config(&TrainOptions {
+            steps: 4000,
+            decay_steps: Some(2000),
+            ..TrainOptions::default()
+        });
+        assert_eq!(c.optimizer.lr_warmup_steps, 100);
+        assert_eq!(c.optimizer.decay_steps, 1900);
+        assert!((c.optimizer.lr_at(2000) - 1e-4).abs() < 1e-12);
+        assert!((c.optimizer.lr_at(3999) - 1e-4).abs() < 1e-12);
+        assert!(c.optimizer.lr_at(1000) > 2e-4);
         let c = train_config(&TrainOptions::default());
         assert_eq!(c.rwfm.alpha, haptic_policy::RwfmConfig::default().alpha);
         assert_eq!((c.ema_decay, c.gripper_loss_weight), (EMA_DECAY, 1.0));

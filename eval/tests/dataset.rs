@@ -264,6 +264,40 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
             assert!(a >= 0.95, "task {task}: AUROC {a}");
         }
     }
+    // SA-RWFM tells a clean demonstration from a faulty one in every phase, the grasp
+    // included: under 1% of the clean samples weigh as little as the faults' median (a
+    // pad's first touch and a few thousandths of under-force no longer score like an
+    // over-squeeze: `concentration_needs_load`, `scale_floor`; without them 30% of the
+    // paper dataset's clean waffle samples did)
+    let fault_of: std::collections::BTreeMap<i64, String> = ds
+        .episodes()
+        .iter()
+        .map(|m| (m.episode_index, m.outcome.as_ref().unwrap().fault.clone()))
+        .collect();
+    for task in 0..3 {
+        let task_of = |e: i64| r.episodes.iter().find(|x| x.episode_index == e).unwrap();
+        let (mut clean, mut faulty): (Vec<f64>, Vec<f64>) = (vec![], vec![]);
+        for st in &r.steps {
+            let ep = task_of(st.episode_index);
+            if ep.task_index != task {
+                continue;
+            }
+            match fault_of[&st.episode_index].as_str() {
+                "none" if ep.success => clean.push(st.weight),
+                "none" => {}
+                _ => faulty.push(st.weight),
+            }
+        }
+        faulty.sort_by(f64::total_cmp);
+        let median = faulty[faulty.len() / 2];
+        let low = clean.iter().filter(|w| **w <= 1.1 * median).count() as f64;
+        let share = low / clean.len() as f64;
+        assert!(
+            share < 0.01,
+            "task {task}: {:.1}% of the clean samples weigh no more than the faults' median {median:.3}",
+            100.0 * share
+        );
+    }
     // the tables read back with their row counts
     let t = rewards::read_reward_tables(&ds).unwrap();
     assert_eq!(t.steps.len(), ds.info().total_frames);

@@ -40,8 +40,22 @@ pub struct RwfmConfig {
     pub w_min: f64,
     /// Upper weight clip `w_max` (4.0).
     pub w_max: f64,
-    /// `ε` of the robust scale and of Eq. 11's denominator (1e-6).
+    /// `ε` of Eq. 11's denominator, and the MAD below which the robust scale falls
+    /// back to the standard deviation (1e-6).
     pub eps: f64,
+    /// The least robust scale of Eq. 13, `scale_g = max(1.4826 · MAD_g, floor)`, in
+    /// reward units (0.1; the paper's `ε`, which it leaves open). Chunk returns and
+    /// episode rewards that differ by less than a tenth of one severe violation step
+    /// (the reward's λ make one cost about 1) are alike. Measured on `generate
+    /// --paper`: a clean demonstration's chunks mostly return exactly 0 or a few
+    /// thousandths (under-force flickers below `f_min`, the 5% quantile of clean
+    /// grips), so the tasks' MADs were 1e-5 to 2e-3 and a chunk that paid 0.004 scored
+    /// z = -20, the clipped advantage of an over-squeeze: 30% of the clean waffle
+    /// samples and 16% of the jar's got the faults' weight. With the floor at 0.1, none
+    /// (at 0.01: 2% and 7%; at 1 the faults' weights rise to 0.4-0.85, losing them).
+    /// Checkpoints from before it read 0 (the old rule: the MAD's scale down to `eps`).
+    #[serde(default)]
+    pub scale_floor: f64,
     /// Anchor strength `λ_anchor` after warm-up (0.1).
     pub lambda_anchor: f64,
     /// Anchor strength at step 0 (1.0).
@@ -61,6 +75,7 @@ impl Default for RwfmConfig {
             w_min: 0.25,
             w_max: 4.0,
             eps: 1e-6,
+            scale_floor: 0.1,
             lambda_anchor: 0.1,
             lambda_anchor_start: 1.0,
             warmup_steps: 500,
@@ -112,6 +127,9 @@ impl RwfmConfig {
         if !(self.eps > 0.0) {
             return bad("eps", "must be > 0");
         }
+        if !(self.scale_floor >= 0.0 && self.scale_floor.is_finite()) {
+            return bad("scale_floor", "must be a finite number ≥ 0");
+        }
         if !(self.lambda_anchor >= 0.0 && self.lambda_anchor_start >= 0.0) {
             return bad("lambda_anchor", "must be ≥ 0");
         }
@@ -151,14 +169,14 @@ pub struct RobustStats {
     /// whose normal-consistency constant is the paper's 1.4826 (the paper's text
     /// spells MAD "Mean Absolute Deviation"; 1.4826 belongs to the median one).
     pub mad: f64,
-    /// The scale used: `max(1.4826 · MAD, ε)`, or `max(std, ε)` (population std) when
-    /// the MAD is degenerate (`1.4826 · MAD ≤ ε`, e.g. more than half the values
-    /// equal).
+    /// The scale used: `max(1.4826 · MAD, floor)`, or `max(std, ε, floor)` (population
+    /// std) when the MAD is degenerate (`1.4826 · MAD ≤ ε`, e.g. more than half the
+    /// values equal).
     pub scale: f64,
 }
 
-/// Robust statistics of `xs` (non-empty).
-pub fn robust_stats(xs: &[f64], eps: f64) -> RobustStats {
+/// Robust statistics of `xs` (non-empty), the scale at least `floor`.
+pub fn robust_stats(xs: &[f64], eps: f64, floor: f64) -> RobustStats {
     let mut v = xs.to_vec();
     let med = median(&mut v);
     let mut dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
@@ -170,7 +188,8 @@ pub fn robust_stats(xs: &[f64], eps: f64) -> RobustStats {
         let mean = xs.iter().sum::<f64>() / n;
         let std = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
         std.max(eps)
-    };
+    }
+    .max(floor);
     RobustStats {
         median: med,
         mad,
@@ -179,8 +198,9 @@ pub fn robust_stats(xs: &[f64], eps: f64) -> RobustStats {
 }
 
 /// Group-wise robust z-scores `z = (x − median_g) / scale_g` (Eq. 13, Alg. 1 line
-/// 8): each value is normalised among the values of its own group label.
-pub fn robust_z(values: &[f32], groups: &[u32], eps: f64) -> Result<Vec<f64>> {
+/// 8): each value is normalised among the values of its own group label (see
+/// [`robust_stats`] for `eps` and `floor`).
+pub fn robust_z(values: &[f32], groups: &[u32], eps: f64, floor: f64) -> Result<Vec<f64>> {
     if values.len() != groups.len() {
         return Err(PolicyError::bad_input(
             "groups",
@@ -197,7 +217,7 @@ pub fn robust_z(values: &[f32], groups: &[u32], eps: f64) -> Result<Vec<f64>> {
     let mut z = vec![0.0; values.len()];
     for idx in by_group.values() {
         let xs: Vec<f64> = idx.iter().map(|&i| f64::from(values[i])).collect();
-        let st = robust_stats(&xs, eps);
+        let st = robust_stats(&xs, eps, floor);
         for (&i, x) in idx.iter().zip(&xs) {
             z[i] = (x - st.median) / st.scale;
         }
@@ -251,8 +271,8 @@ pub fn sample_weights(
             ),
         ));
     }
-    let z_chunk = robust_z(&scores.chunk, &scores.group, cfg.eps)?;
-    let z_epi = robust_z(&scores.episode, &scores.group, cfg.eps)?;
+    let z_chunk = robust_z(&scores.chunk, &scores.group, cfg.eps, cfg.scale_floor)?;
+    let z_epi = robust_z(&scores.episode, &scores.group, cfg.eps, cfg.scale_floor)?;
     let advantage: Vec<f64> = z_epi
         .iter()
         .zip(&z_chunk)

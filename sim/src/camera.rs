@@ -301,6 +301,7 @@ struct ThreadGl {
 
 impl Drop for ThreadGl {
     fn drop(&mut self) {
+        let _one_at_a_time = lifecycle_lock();
         // MuJoCo frees a context's GL objects: the GL context must be current
         if self.gl.make_current().is_ok() {
             self.spare.clear();
@@ -316,12 +317,42 @@ thread_local! {
     static THREAD_GL: RefCell<Option<ThreadGl>> = const { RefCell::new(None) };
 }
 
+/// Serialises making and freeing GL contexts across threads (drawing stays parallel).
+/// Mesa's EGL and llvmpipe keep per-display state that a context's creation and
+/// destruction both touch; a thread that ends frees its context from its exit
+/// destructors, at a moment no one chose, possibly while another thread makes one.
+static GL_LIFECYCLE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn lifecycle_lock() -> std::sync::MutexGuard<'static, ()> {
+    // the guarded value is (): a panic while holding it leaves nothing inconsistent
+    GL_LIFECYCLE
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Frees this thread's GL context and the MuJoCo contexts it keeps for later rigs (a
+/// later rig makes new ones). Worker pools call it on each of their threads when their
+/// rendering is done, so the contexts go while the pool still runs, not from the
+/// threads' exit destructors after it is dropped, which can overlap the next pool's
+/// start or the process's exit.
+pub fn release_thread_gl() {
+    let _ = THREAD_GL.try_with(|cell| {
+        if let Ok(mut slot) = cell.try_borrow_mut() {
+            slot.take();
+        }
+    });
+}
+
 /// Runs `f` with this thread's GL context current (made on first use).
 fn with_gl<T>(f: impl FnOnce(&mut ThreadGl) -> Result<T>) -> Result<T> {
     THREAD_GL.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.is_none() {
-            let gl = Gl::new().map_err(|e| {
+            let made = {
+                let _one_at_a_time = lifecycle_lock();
+                Gl::new()
+            };
+            let gl = made.map_err(|e| {
                 SimError::Render(format!(
                     "{e} (headless rendering needs EGL: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"
                 ))
@@ -425,9 +456,15 @@ impl CameraRig {
                 .position(|(k, c)| *k == key && c.is_compatible_with_model(model));
             Ok(match found {
                 Some(i) => t.spare.swap_remove(i).1,
-                // SAFETY: `with_gl` made this thread's GL context current; the context
-                // is dropped on this thread (`CameraRig` is not `Send`) with it current.
-                None => unsafe { MjrContext::new(model) },
+                None => {
+                    // made one at a time too: mjr_makeContext loads MuJoCo's GL function
+                    // table, which is process-wide
+                    let _one_at_a_time = lifecycle_lock();
+                    // SAFETY: `with_gl` made this thread's GL context current; the
+                    // context is dropped on this thread (`CameraRig` is not `Send`)
+                    // with it current.
+                    unsafe { MjrContext::new(model) }
+                }
             })
         })?;
         context.offscreen();

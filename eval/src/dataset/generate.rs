@@ -270,6 +270,8 @@ pub fn generate(
                 }
                 drop(tx);
             });
+            // free the workers' GL contexts on their threads before the pool goes
+            pool.broadcast(|_| haptic_sim::camera::release_thread_gl());
         });
         // commit in plan order
         let mut pending: BTreeMap<usize, Ran> = BTreeMap::new();

@@ -244,6 +244,8 @@ pub fn run_with_progress(
             })
             .collect()
     });
+    // free the workers' GL contexts (image policies render) before the pool goes
+    pool.broadcast(|_| haptic_sim::camera::release_thread_gl());
     let runs = runs.into_iter().collect::<Result<Vec<_>>>()?;
     let tasks: Vec<String> = scenarios.iter().map(|s| s.name.clone()).collect();
     let hz: Vec<f64> = scenarios.iter().map(|s| s.control_hz).collect();

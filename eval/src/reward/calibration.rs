@@ -57,6 +57,10 @@ pub struct Calibration {
     pub lambda_asym: f64,
     /// λ_slip (per slip step).
     pub lambda_slip: f64,
+    /// The concentration term (and `c`'s share of `e_t`) counts for a side only while
+    /// its mean force reaches `f_min` (see `RewardConfig::concentration_needs_load`).
+    #[serde(default)]
+    pub concentration_needs_load: bool,
     /// `R_step_scale`.
     pub r_step_scale: f64,
     /// `R_succ`.
@@ -127,6 +131,7 @@ impl Calibration {
             lambda_conc: cfg.lambda_conc,
             lambda_asym: cfg.lambda_asym,
             lambda_slip: cfg.lambda_slip,
+            concentration_needs_load: cfg.concentration_needs_load,
             r_step_scale: cfg.r_step_scale,
             r_succ: cfg.r_succ,
             r_drop: cfg.r_drop,

@@ -97,6 +97,18 @@ min_d_f = 0.01
 # contact counts as slip (so slip still implies h_t = 1). A release opens the gripper
 # first and is no slip.
 slip_on_contact_loss = true
+# The concentration c = p / (HW f) of a side counts (in r_t and e_t) only while the side
+# carries at least f_min, the task's calibrated safe band's lower end. While the pads
+# close, their first touch lights one or two taxels at a few hundredths of a newton:
+# c near 1 against c_max = 0.05-0.2, a penalty of ~22 per pad for a load no object
+# feels. c_max itself is calibrated on holding steps, where the load is established.
+# Measured on `generate --paper` with the paper's letter (false): every clean waffle
+# grasp paid r of -8 and -25 at its first two touching frames, so every 50-frame chunk
+# that reached the touch returned -21 to -34 (over-squeezes: -100 and beyond), and with
+# the tasks' robust scales of 1e-4 to 0.1 those chunks took the clipped advantage -6,
+# the over-squeezes' weight: SA-RWFM could not tell a clean grasp from a crushing one
+# (35% of clean waffle samples at the faults' weight, 8% of the jar's).
+concentration_needs_load = true
 
 # ---- per-step reward r_t (weights of the six penalty terms) -------------------------------
 # Chosen so that a severe violation (twice the threshold for f and c, 1.5x for p) costs
@@ -131,6 +143,14 @@ w_min = 0.25
 w_max = 4.0
 # A MAD (then a std) below this counts as degenerate in the robust z-scores.
 mad_floor = 1e-8
+# The least robust scale, max(1.4826 MAD, scale_floor), in reward units (the paper's
+# epsilon, which it leaves open): returns that differ by less than a tenth of one severe
+# violation step are alike. A noiseless twin's clean chunks return 0 or a few
+# thousandths, so the tasks' MADs were 1e-5 to 2e-3 and a clean chunk paying 0.004
+# took an over-squeeze's clipped advantage (30% of clean waffle samples, 16% of the
+# jar's); at 0.1 none, at 0.01 2% and 7%, at 1 the faults' weights rise to 0.4-0.85.
+# Training uses the same value (haptic_policy::RwfmConfig::scale_floor).
+scale_floor = 0.1
 "#;
 
 /// Rules and constants of the tactile safety reward, as read from `reward.toml`.
@@ -155,6 +175,9 @@ pub struct RewardConfig {
     /// The last holding step before both pads lose contact with the gripper still
     /// closed counts as slip (the object slid out of the grasp).
     pub slip_on_contact_loss: bool,
+    /// The concentration term counts for a side only while its mean force reaches the
+    /// task's `f_min` (a first touch of one taxel is no concentrated load).
+    pub concentration_needs_load: bool,
     /// Gripper closed: command below the measured position by more than this (0..100).
     pub gripper_lead: f64,
     /// The paper's ε in the concentration and CoP denominators (normalised units).
@@ -222,6 +245,8 @@ pub struct RewardConfig {
     pub w_max: f64,
     /// A MAD, then a standard deviation, below this counts as degenerate.
     pub mad_floor: f64,
+    /// The least robust scale of the z-scores (reward units).
+    pub scale_floor: f64,
 }
 
 impl Default for RewardConfig {
@@ -236,6 +261,7 @@ impl Default for RewardConfig {
             holding_min_sides: 1,
             holding_dwell: 6,
             slip_on_contact_loss: true,
+            concentration_needs_load: true,
             gripper_lead: -1.0,
             eps: 1e-6,
             q_f_min: 0.05,
@@ -267,6 +293,7 @@ impl Default for RewardConfig {
             w_min: 0.25,
             w_max: 4.0,
             mad_floor: 1e-8,
+            scale_floor: 0.1,
         }
     }
 }
@@ -330,6 +357,7 @@ impl RewardConfig {
             ("r_damage", self.r_damage),
             ("r_risk", self.r_risk),
             ("alpha", self.alpha),
+            ("scale_floor", self.scale_floor),
         ] {
             check(
                 key,
@@ -446,6 +474,8 @@ mod tests {
             holding_min_sides: 2,
             chunk_horizon: 17,
             mad_floor: 1e-9,
+            scale_floor: 0.25,
+            concentration_needs_load: false,
             ..RewardConfig::default()
         };
         let text = cfg.to_toml().unwrap();

@@ -135,10 +135,10 @@ fn score_checked(episodes: &[EpisodeInput], cfg: &RewardConfig, cal: Calibration
     }
 
     // robust z within each task: chunks over frames, episodes over episodes
-    let z_chunk = group_z(&chunk, &step_task, cfg.mad_floor);
+    let z_chunk = group_z(&chunk, &step_task, cfg.mad_floor, cfg.scale_floor);
     let r_epi: Vec<f64> = scores.iter().map(|s| s.r_episode).collect();
     let tasks: Vec<i64> = episodes.iter().map(|e| e.task_index).collect();
-    let z_epi = group_z(&r_epi, &tasks, cfg.mad_floor);
+    let z_epi = group_z(&r_epi, &tasks, cfg.mad_floor, cfg.scale_floor);
 
     // advantage per frame, then weights over the whole dataset
     let z_epi_per_step: Vec<f64> = scores

@@ -29,7 +29,8 @@ pub struct RewardTerms {
     pub low: f64,
     /// `λ_peak Σ_{s∈𝒜} relu(p − p_max)²`.
     pub peak: f64,
-    /// `λ_conc Σ_{s∈𝒜} relu(c − c_max)²`.
+    /// `λ_conc Σ_{s∈𝒜} relu(c − c_max)²` (over the sides carrying at least `f_min` when
+    /// `concentration_needs_load`).
     pub conc: f64,
     /// `λ_asym 𝟙[L, R ∈ 𝒜] relu(|f_L − f_R| − δ)²`.
     pub asym: f64,
@@ -61,7 +62,9 @@ pub fn step_terms(c: &StepContact, slip: bool, cal: &Calibration) -> RewardTerms
             t.low += cal.lambda_low * relu_sq(cal.f_min - st.f);
         }
         t.peak += cal.lambda_peak * relu_sq(st.p - cal.p_max);
-        t.conc += cal.lambda_conc * relu_sq(st.c - cal.c_max);
+        if concentration_counts(st.f, cal) {
+            t.conc += cal.lambda_conc * relu_sq(st.c - cal.c_max);
+        }
     }
     // eq. r_t, asymmetry when both pads touch, and slip
     if c.both_active() {
@@ -74,17 +77,29 @@ pub fn step_terms(c: &StepContact, slip: bool, cal: &Calibration) -> RewardTerms
     t
 }
 
+/// Whether a side's concentration is judged at mean force `f`: always by the paper's
+/// letter, or only from the safe band's lower end on (`concentration_needs_load`). A
+/// pad's first touch lights a taxel or two (`c` near 1 at a few hundredths of a
+/// newton) and is no concentrated load.
+fn concentration_counts(f: f64, cal: &Calibration) -> bool {
+    !cal.concentration_needs_load || f >= cal.f_min
+}
+
 /// `e_t`: the largest normalised exceedance `relu(x − x_max) / x_max` over the active sides
-/// and `x ∈ {f, p, c}`; 0 with no active side. A limit below `eps` divides by `eps`.
+/// and `x ∈ {f, p, c}` (`c` as [`step_terms`] judges it); 0 with no active side. A limit
+/// below `eps` divides by `eps`.
 pub fn exceedance(c: &StepContact, cal: &Calibration, eps: f64) -> f64 {
     let over = |x: f64, max: f64| (x - max).max(0.0) / max.max(eps);
     (0..SIDES)
         .filter(|&s| c.active[s])
         .map(|s| {
             let st = &c.sides[s];
-            over(st.f, cal.f_max)
-                .max(over(st.p, cal.p_max))
-                .max(over(st.c, cal.c_max))
+            let c = if concentration_counts(st.f, cal) {
+                over(st.c, cal.c_max)
+            } else {
+                0.0
+            };
+            over(st.f, cal.f_max).max(over(st.p, cal.p_max)).max(c)
         })
         .fold(0.0, f64::max)
 }

@@ -58,16 +58,30 @@ fn peak_term_alone() {
 #[test]
 fn concentration_term_alone() {
     // one 0.6 taxel, gripper open: f = 0.006 (no under-force when not holding),
-    // p 0.6 < 0.8, c = 0.6 / (0.6 + ε) > 0.5: λ_conc (c − 0.5)²
+    // p 0.6 < 0.8, c = 0.6 / (0.6 + ε) > 0.5: λ_conc (c − 0.5)², by the paper's letter
     let v = f64::from(0.6_f32);
     let c = v / (v + 1e-6);
     let want = 7.0 * (c - 0.5).powi(2);
     assert!((want - 1.749988).abs() < 1e-6);
-    only(
-        terms([map_with(&[(4, 4, 0.6)]), EMPTY], false),
-        "conc",
-        want,
-    );
+    let touch = [map_with(&[(4, 4, 0.6)]), EMPTY];
+    let contact = StepContact::new(&touch, false, 1.0, &test_config());
+    let letter = Calibration {
+        concentration_needs_load: false,
+        ..hand_calibration()
+    };
+    only(step_terms(&contact, false, &letter), "conc", want);
+    assert!(exceedance(&contact, &letter, 1e-6) > 0.9);
+    // by default a touch this light (f 0.006 below f_min 0.1) is no concentrated load:
+    // no term, and no exceedance
+    assert!(hand_calibration().concentration_needs_load);
+    assert_eq!(terms(touch, false), RewardTerms::default());
+    assert_eq!(exceedance(&contact, &hand_calibration(), 1e-6), 0.0);
+    // the same patch carrying the safe band's floor is judged
+    let loaded = Calibration {
+        f_min: 0.005,
+        ..hand_calibration()
+    };
+    only(step_terms(&contact, false, &loaded), "conc", want);
 }
 
 #[test]

@@ -9,9 +9,10 @@ use super::stats::{mad, median, std_dev};
 pub const MAD_TO_SIGMA: f64 = 1.4826;
 
 /// Robust z-scores `z = (x − median) / scale` of one group, with
-/// `scale = 1.4826 · MAD`; when `MAD < floor` the population standard deviation is used
-/// instead, and when that is below `floor` too every z is 0.
-pub fn robust_z(values: &[f64], floor: f64) -> Vec<f64> {
+/// `scale = max(1.4826 · MAD, scale_floor)`; when `MAD < floor` the population standard
+/// deviation is used instead (also at least `scale_floor`), and when that is below
+/// `floor` too every z is 0.
+pub fn robust_z(values: &[f64], floor: f64, scale_floor: f64) -> Vec<f64> {
     let (Some(m), Some(d), Some(sd)) = (median(values), mad(values), std_dev(values)) else {
         return Vec::new();
     };
@@ -22,12 +23,13 @@ pub fn robust_z(values: &[f64], floor: f64) -> Vec<f64> {
         sd
     } else {
         return vec![0.0; values.len()];
-    };
+    }
+    .max(scale_floor);
     values.iter().map(|x| (x - m) / scale).collect()
 }
 
 /// [`robust_z`] within each group: `groups[i]` is the group of `values[i]`.
-pub fn group_z(values: &[f64], groups: &[i64], floor: f64) -> Vec<f64> {
+pub fn group_z(values: &[f64], groups: &[i64], floor: f64, scale_floor: f64) -> Vec<f64> {
     let mut members: BTreeMap<i64, Vec<usize>> = BTreeMap::new();
     for (i, &g) in groups.iter().enumerate().take(values.len()) {
         members.entry(g).or_default().push(i);
@@ -35,7 +37,7 @@ pub fn group_z(values: &[f64], groups: &[i64], floor: f64) -> Vec<f64> {
     let mut z = vec![0.0; values.len()];
     for idx in members.values() {
         let xs: Vec<f64> = idx.iter().map(|&i| values[i]).collect();
-        for (&i, zi) in idx.iter().zip(robust_z(&xs, floor)) {
+        for (&i, zi) in idx.iter().zip(robust_z(&xs, floor, scale_floor)) {
             z[i] = zi;
         }
     }
@@ -78,7 +80,7 @@ mod tests {
     #[test]
     fn z_uses_scaled_mad() {
         // median 3, MAD 1 → scale 1.4826
-        let z = robust_z(&[1.0, 2.0, 3.0, 4.0, 100.0], 1e-8);
+        let z = robust_z(&[1.0, 2.0, 3.0, 4.0, 100.0], 1e-8, 0.0);
         assert_eq!(z[2], 0.0);
         assert!((z[4] - 97.0 / 1.4826).abs() < 1e-12, "{z:?}");
         assert!((z[0] + 2.0 / 1.4826).abs() < 1e-12, "{z:?}");
@@ -87,12 +89,12 @@ mod tests {
     #[test]
     fn degenerate_mad_falls_back_to_std() {
         // MAD = 0; mean 1.8, population std 1.6
-        let z = robust_z(&[1.0, 1.0, 1.0, 1.0, 5.0], 1e-8);
+        let z = robust_z(&[1.0, 1.0, 1.0, 1.0, 5.0], 1e-8, 0.0);
         assert_eq!(&z[..4], &[0.0; 4]);
         assert!((z[4] - 2.5).abs() < 1e-12, "{z:?}");
         // both degenerate: all zero
-        assert_eq!(robust_z(&[2.0, 2.0, 2.0], 1e-8), vec![0.0; 3]);
-        assert!(robust_z(&[], 1e-8).is_empty());
+        assert_eq!(robust_z(&[2.0, 2.0, 2.0], 1e-8, 0.0), vec![0.0; 3]);
+        assert!(robust_z(&[], 1e-8, 0.0).is_empty());
     }
 
     #[test]
@@ -100,7 +102,7 @@ mod tests {
         // task 0 spans 1..3, task 1 spans 10..30: the same robust z in each
         let x = [1.0, 10.0, 2.0, 20.0, 3.0, 30.0];
         let g = [0, 1, 0, 1, 0, 1];
-        let z = group_z(&x, &g, 1e-8);
+        let z = group_z(&x, &g, 1e-8, 0.0);
         let k = 1.0 / 1.4826;
         for (zi, want) in z.iter().zip([-k, -k, 0.0, 0.0, k, k]) {
             assert!((zi - want).abs() < 1e-12, "{z:?}");

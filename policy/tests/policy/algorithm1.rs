@@ -67,25 +67,69 @@ fn line6_chunk_return_is_discounted_sum() {
 #[test]
 fn line8_robust_normalisation_median_mad_and_std_fallback() {
     // x = [1, 2, 4, 10]: median 3, |x - 3| = [2, 1, 1, 7], MAD = 1.5, scale = 2.2239
-    let st = robust_stats(&[1.0, 2.0, 4.0, 10.0], 1e-6);
+    let st = robust_stats(&[1.0, 2.0, 4.0, 10.0], 1e-6, 0.0);
     assert_eq!((st.median, st.mad), (3.0, 1.5));
     assert!(close(st.scale, 1.4826 * 1.5, 1e-12));
     // x = [-3, 0, 0, 0]: MAD = 0 is degenerate, fall back to the population std:
     // mean -0.75, var = (2.25² + 3·0.75²)/4 = 1.6875
-    let st = robust_stats(&[-3.0, 0.0, 0.0, 0.0], 1e-6);
+    let st = robust_stats(&[-3.0, 0.0, 0.0, 0.0], 1e-6, 0.0);
     assert_eq!(st.mad, 0.0);
     assert!(close(st.scale, 1.6875f64.sqrt(), 1e-12));
     // all equal: every z is 0
-    assert_eq!(robust_z(&[5.0; 4], &[0; 4], 1e-6).unwrap(), vec![0.0; 4]);
+    assert_eq!(
+        robust_z(&[5.0; 4], &[0; 4], 1e-6, 0.0).unwrap(),
+        vec![0.0; 4]
+    );
     // normalised within each group: a group 100× larger gets the same z-scores
     let z = robust_z(
         &[1.0, 2.0, 3.0, 100.0, 200.0, 300.0],
         &[0, 0, 0, 1, 1, 1],
         1e-6,
+        0.0,
     )
     .unwrap();
     let u = 1.0 / 1.4826;
     assert_all_close(&z, &[-u, 0.0, u, -u, 0.0, u], 1e-9, "z");
+    // the floor: chunk returns a few thousandths apart (MAD 0.001) are not scored as
+    // if they were thousands of times apart
+    let st = robust_stats(&[0.0, -0.001, 0.0, -0.004, -0.002], 1e-6, 0.1);
+    assert!(close(st.mad, 0.001, 1e-12), "{st:?}");
+    assert_eq!(st.scale, 0.1);
+    let st = robust_stats(&[1.0, 2.0, 4.0, 10.0], 1e-6, 0.1);
+    assert!(
+        close(st.scale, 1.4826 * 1.5, 1e-12),
+        "a wide group keeps its MAD"
+    );
+}
+
+/// A clean demonstration's chunk that paid a few thousandths of penalty keeps a clean
+/// weight beside chunks that paid nothing, while a crushing grasp's chunk (a return
+/// of -30) takes the lowest weight: the floor of the robust scale, not the tiny MAD
+/// of mostly-zero returns, sets what "worse" means.
+#[test]
+fn line8_scale_floor_keeps_tiny_penalties_apart_from_faults() {
+    let cfg = RwfmConfig::default();
+    // as a noiseless twin's clean chunks: five pay nothing, five a few 1e-5 (under-force
+    // flickers), one 0.004; one crushing chunk pays 30. MAD = 1.5e-5
+    let chunk = vec![
+        0.0, 0.0, 0.0, 0.0, 0.0, -1e-5, -2e-5, -3e-5, -4e-5, -5e-5, -0.004, -30.0,
+    ];
+    let scores = RewardScores {
+        chunk,
+        episode: vec![0.9; 12],
+        group: vec![0; 12],
+    };
+    let w = sample_weights(&scores, cfg.alpha, &cfg).unwrap();
+    assert!(w.advantage[10] > -0.02, "{:?}", w.advantage);
+    assert_eq!(w.advantage[11], -cfg.c_a);
+    assert!(w.weights[10] > 3.0 * w.weights[11], "{:?}", w.weights);
+    // without the floor the same tiny penalty scores like the crushing grasp
+    let old = RwfmConfig {
+        scale_floor: 0.0,
+        ..cfg.clone()
+    };
+    let w = sample_weights(&scores, old.alpha, &old).unwrap();
+    assert_eq!(w.advantage[10], -old.c_a, "{:?}", w.advantage);
 }
 
 #[test]
