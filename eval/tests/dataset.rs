@@ -267,7 +267,7 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
     // SA-RWFM tells a clean demonstration from a faulty one in every phase, the grasp
     // included: under 1% of the clean samples weigh as little as the faults' median (a
     // pad's first touch and a few thousandths of under-force no longer score like an
-    // over-squeeze: `concentration_needs_load`, `scale_floor`; without them 30% of the
+    // over-squeeze: `concentration_needs_load`, `scale_floor`; without them 35% of the
     // paper dataset's clean waffle samples did)
     let fault_of: std::collections::BTreeMap<i64, String> = ds
         .episodes()
