@@ -149,7 +149,8 @@ mad_floor = 1e-8
 # thousandths, so the tasks' MADs were 1e-5 to 2e-3 and a clean chunk paying 0.004
 # took an over-squeeze's clipped advantage (30% of clean waffle samples, 16% of the
 # jar's); at 0.1 none, at 0.01 2% and 7%, at 1 the faults' weights rise to 0.4-0.85.
-# Training uses the same value (haptic_policy::RwfmConfig::scale_floor).
+# This key sets the weights written to steps.parquet; training computes its own, per
+# batch, with the same default (haptic_policy::RwfmConfig::scale_floor), as for alpha.
 scale_floor = 0.1
 "#;
 
