@@ -89,7 +89,7 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
             // 25 of 60 (seeds 2000-2019, policy/README.md); the teacher and the
             // student start from trained weights. The teacher's learning rate
             // decays over 2000 steps and 2000 more run at its floor: 48.3% on the
-            // test seeds 1000-1019 against 41.7% stopped at 2000 (validation 26
+            // test seeds 1000-1019 against 35.0% stopped at 2000 (validation 26
             // against 22 of 60); the student takes 2000
             baseline_steps: 4000,
             teacher_steps: 4000,

@@ -510,7 +510,7 @@ pub struct TrainOptions {
     /// The learning rate's schedule (warm-up, then cosine decay to a tenth) spans this
     /// many steps and stays at its floor after them; `None`: all of `steps`. Measured
     /// at paper scale: a teacher decayed over 2000 steps and trained 2000 more at the
-    /// floor scored 48.3% on the test seeds against 41.7% stopped at 2000
+    /// floor scored 48.3% on the test seeds 1000-1019 against 35.0% stopped at 2000
     /// (policy/README.md).
     pub decay_steps: Option<u64>,
 }
