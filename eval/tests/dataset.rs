@@ -269,21 +269,26 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
     // pad's first touch and a few thousandths of under-force no longer score like an
     // over-squeeze: `concentration_needs_load`, `scale_floor`; without them 35% of the
     // paper dataset's clean waffle samples did)
-    let fault_of: std::collections::BTreeMap<i64, String> = ds
-        .episodes()
+    // each episode's task, fault and outcome, looked up once
+    let kind: std::collections::BTreeMap<i64, (i64, String, bool)> = r
+        .episodes
         .iter()
-        .map(|m| (m.episode_index, m.outcome.as_ref().unwrap().fault.clone()))
+        .zip(ds.episodes())
+        .map(|(e, m)| {
+            assert_eq!(e.episode_index, m.episode_index);
+            let fault = m.outcome.as_ref().unwrap().fault.clone();
+            (e.episode_index, (e.task_index, fault, e.success))
+        })
         .collect();
     for task in 0..3 {
-        let task_of = |e: i64| r.episodes.iter().find(|x| x.episode_index == e).unwrap();
         let (mut clean, mut faulty): (Vec<f64>, Vec<f64>) = (vec![], vec![]);
         for st in &r.steps {
-            let ep = task_of(st.episode_index);
-            if ep.task_index != task {
+            let (t, fault, success) = &kind[&st.episode_index];
+            if *t != task {
                 continue;
             }
-            match fault_of[&st.episode_index].as_str() {
-                "none" if ep.success => clean.push(st.weight),
+            match fault.as_str() {
+                "none" if *success => clean.push(st.weight),
                 "none" => {}
                 _ => faulty.push(st.weight),
             }
