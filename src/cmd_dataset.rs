@@ -45,6 +45,18 @@ pub struct GenerateArgs {
     /// Make shard I of N (I from 0); merge shards with `haptic-twin dataset merge`.
     #[arg(long)]
     pub shard: Option<String>,
+    /// Execution noise (DART): the right arm's servos get the expert's joint targets
+    /// plus a smooth random offset of this standard deviation per joint (degrees),
+    /// while the dataset records the expert's targets, so demonstrations show how to
+    /// get back to the path. 0: none. Default: none, or `--paper`'s.
+    #[arg(long, allow_hyphen_values = true)]
+    pub exec_noise: Option<f64>,
+    /// Grip excursions: in each clean episode the servo squeezes the carried object
+    /// to 1.5-2.5 times the expert's grip force (at most 70% of its break load) and
+    /// eases back while the dataset records the expert's steady command, so
+    /// demonstrations show how to get back from an overloaded grasp.
+    #[arg(long)]
+    pub grip_excursions: bool,
     /// With --rerun/--rerun-connect: how many of this run's first episodes to record.
     #[arg(long, default_value_t = 3)]
     pub rerun_episodes: usize,
@@ -133,8 +145,17 @@ pub fn generate_spec(a: &GenerateArgs) -> Result<GenerateSpec> {
             width: 128,
             height: 128,
             shard: None,
+            exec_noise_deg: 0.0,
+            grip_excursions: false,
         }
     };
+    if let Some(d) = a.exec_noise {
+        if !(d.is_finite() && (0.0..=10.0).contains(&d)) {
+            bail!("--exec-noise {d}: must be a number of degrees in 0..10");
+        }
+        spec.exec_noise_deg = d;
+    }
+    spec.grip_excursions |= a.grip_excursions;
     spec.cameras = parse_cameras(&a.cameras)?;
     (spec.width, spec.height) = parse_size(&a.size)?;
     spec.shard = a.shard.as_deref().map(parse_shard).transpose()?;
@@ -414,6 +435,8 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
                 width: 128,
                 height: 128,
                 shard: None,
+                exec_noise_deg: 0.0,
+                grip_excursions: false,
             };
             let t0 = Instant::now();
             let times = generate::generate(

@@ -174,7 +174,7 @@ fn killed_generation_leaves_its_finished_episodes_and_resumes() {
 
 #[test]
 fn bad_generate_and_reward_arguments_name_what_is_wrong() {
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 7] = [
         (
             &[
                 "generate",
@@ -232,6 +232,28 @@ fn bad_generate_and_reward_arguments_name_what_is_wrong() {
         (
             &["reward", "--dataset", "/nonexistent/ds"],
             "no such dataset folder",
+        ),
+        (
+            &[
+                "generate",
+                "--paper",
+                "--out",
+                "/tmp/x",
+                "--exec-noise",
+                "-1",
+            ],
+            "--exec-noise -1: must be a number of degrees in 0..10",
+        ),
+        (
+            &[
+                "generate",
+                "--paper",
+                "--out",
+                "/tmp/x",
+                "--exec-noise",
+                "NaN",
+            ],
+            "--exec-noise NaN",
         ),
     ];
     for (args, want) in cases {

@@ -213,6 +213,64 @@ pub struct Episode {
     last_integrity: Integrity,
     /// Called at the start of every tick with the twin and the tick's index.
     hook: Option<TickHook>,
+    /// Perturbation of the right arm's executed targets (see [`ExecNoise`]).
+    exec_noise: Option<ExecNoise>,
+    /// Closing offset of the right gripper's executed target (servo rad, > 0 is
+    /// tighter); the record keeps the commanded target.
+    grip_offset: f64,
+}
+
+/// Execution noise on the right arm's joint targets (DART, Laskey et al. 2017): the
+/// servos are sent the expert's targets plus a smooth random offset, while the
+/// dataset records the expert's own targets as the action. The demonstrations then
+/// visit states a little off the expert's path, labelled with the command that leads
+/// back to it, which is what a learned policy needs once its own errors put it there.
+///
+/// The offset of each of the five arm joints (not the gripper) is an Ornstein-
+/// Uhlenbeck process with standard deviation `sigma` (rad) and time constant `tau`
+/// (s), slower than the servos follow, so the arm is displaced rather than shaken;
+/// [`Episode::set_exec_noise_gain`] scales it per phase and the applied gain moves
+/// towards the set one within [`ExecNoise::RAMP_S`].
+#[derive(Debug, Clone)]
+pub struct ExecNoise {
+    sigma: f64,
+    tau: f64,
+    state: [f64; 5],
+    gain: f64,
+    goal: f64,
+    rng: Rng,
+}
+
+impl ExecNoise {
+    /// Time for the applied gain to go from 0 to 1 (s).
+    pub const RAMP_S: f64 = 0.3;
+
+    /// Noise of `sigma` rad per joint with time constant `tau` s, drawn from `seed`.
+    pub fn new(sigma: f64, tau: f64, seed: u64) -> Self {
+        let mut rng = Rng::new(seed ^ 0xDA27_0000_E8EC_0015);
+        // start in the process's stationary distribution
+        let state = std::array::from_fn(|_| sigma * rng.normal());
+        Self {
+            sigma,
+            tau,
+            state,
+            gain: 1.0,
+            goal: 1.0,
+            rng,
+        }
+    }
+
+    /// Advances the process by `dt` s and returns the offsets to apply (rad).
+    fn advance(&mut self, dt: f64) -> [f64; 5] {
+        let a = (-dt / self.tau).exp();
+        let b = self.sigma * (1.0 - a * a).sqrt();
+        for x in &mut self.state {
+            *x = a * *x + b * self.rng.normal();
+        }
+        let step = dt / Self::RAMP_S;
+        self.gain += (self.goal - self.gain).clamp(-step, step);
+        self.state.map(|x| self.gain * x)
+    }
 }
 
 /// A look at the twin at the start of every control tick (tick index from 0), before
@@ -301,6 +359,8 @@ impl Episode {
             step_s: 0.0,
             last_integrity: Integrity::Intact,
             hook: None,
+            exec_noise: None,
+            grip_offset: 0.0,
         })
     }
 
@@ -361,6 +421,26 @@ impl Episode {
 
     /// Notes that the scripted expert starts phase `name` with the next tick (an event
     /// of kind `phase` at the next frame; no-op when not recording).
+    /// Perturbs the right arm's executed targets from now on (see [`ExecNoise`]);
+    /// the recorded actions stay the commanded targets.
+    pub fn set_exec_noise(&mut self, noise: ExecNoise) {
+        self.exec_noise = Some(noise);
+    }
+
+    /// Scales the execution noise (0: off, 1: full) from now on, reached within
+    /// [`ExecNoise::RAMP_S`]. No effect without [`Self::set_exec_noise`].
+    pub fn set_exec_noise_gain(&mut self, gain: f64) {
+        if let Some(n) = &mut self.exec_noise {
+            n.goal = gain.clamp(0.0, 1.0);
+        }
+    }
+
+    /// Sends the right gripper this much tighter (servo rad) than commanded from the
+    /// next tick on, while the record keeps the command (0: as commanded).
+    pub fn set_grip_offset(&mut self, rad: f64) {
+        self.grip_offset = rad;
+    }
+
     pub fn note_phase(&mut self, name: &str) {
         let frame = self.ticks;
         if let Some(r) = &mut self.recorder {
@@ -581,13 +661,20 @@ impl Episode {
         if let Some(l) = left {
             self.twin.set_targets(Side::Left, l)?;
         }
-        self.twin.set_targets(Side::Right, right)?;
+        let commanded = self.twin.set_targets(Side::Right, right)?;
+        if self.exec_noise.is_some() || self.grip_offset != 0.0 {
+            let mut executed = commanded;
+            if let Some(noise) = &mut self.exec_noise {
+                let offset = noise.advance(1.0 / self.scenario.control_hz);
+                for (q, d) in executed.iter_mut().zip(offset) {
+                    *q += d;
+                }
+            }
+            executed[5] -= self.grip_offset;
+            self.twin.set_targets(Side::Right, executed)?;
+        }
         if self.recorder.is_some() {
-            let action = to_lerobot(
-                &self.ranges,
-                self.twin.targets(Side::Left)?,
-                self.twin.targets(Side::Right)?,
-            );
+            let action = to_lerobot(&self.ranges, self.twin.targets(Side::Left)?, commanded);
             if let Some(fr) = self
                 .recorder
                 .as_mut()

@@ -13,7 +13,7 @@ use haptic_sim::mujoco_rs::prelude::MjtObjBase;
 use haptic_sim::{Shape, Side};
 use serde::Serialize;
 
-use crate::episode::{Episode, EpisodeRecord, Outcome, RecordOptions, TickHook};
+use crate::episode::{Episode, EpisodeRecord, ExecNoise, Outcome, RecordOptions, TickHook};
 use crate::error::{EvalError, Result};
 use crate::grasp::GraspWatch;
 use crate::scenario::{Approach, Scenario};
@@ -99,6 +99,73 @@ struct Run {
     watch: GraspWatch,
     /// The arm's base position, for side grasps (approach recomputed radially).
     side_base: Option<[f64; 3]>,
+    /// The last tool position aimed at. With execution noise the moves start from
+    /// it, the expert's own path, rather than from the displaced measured tool.
+    aimed: Option<[f64; 3]>,
+    noisy: bool,
+    /// A planned squeeze-and-relax of the executed grip while carrying.
+    excursion: Option<Excursion>,
+}
+
+/// A grip excursion (the gripper's counterpart of the execution noise): while
+/// carrying, the servo is sent a tighter grip than the expert commands until the pads
+/// carry `peak_n`, held a few ticks, then eased back, while the expert keeps its
+/// command and pauses its force regulation. The demonstrations then show pads loaded
+/// well above the grip the expert wants, labelled with the command that returns to it.
+/// Without them, loads that high appear only in the over-squeeze demonstrations, and a
+/// policy that feels them copies the squeeze (measured, policy/README.md).
+#[derive(Debug, Clone)]
+struct Excursion {
+    /// Ticks of the carry before it starts.
+    delay: usize,
+    peak_n: f64,
+    /// Current closing offset (servo rad).
+    offset: f64,
+    stage: ExcursionStage,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ExcursionStage {
+    Rising,
+    Holding(usize),
+    Falling,
+    Done,
+}
+
+/// The largest closing offset of an excursion (servo rad), whatever the force.
+const EXCURSION_MAX_OFFSET: f64 = 40.0 * CLOSE_STEP;
+/// Ticks an excursion holds its peak.
+const EXCURSION_HOLD_TICKS: usize = 6;
+
+impl Excursion {
+    /// Advances one tick; returns whether it is under way (the regulator pauses).
+    fn step(&mut self, force: f64) -> bool {
+        if self.delay > 0 {
+            self.delay -= 1;
+            return false;
+        }
+        match self.stage {
+            ExcursionStage::Rising => {
+                if force >= self.peak_n || self.offset >= EXCURSION_MAX_OFFSET {
+                    self.stage = ExcursionStage::Holding(EXCURSION_HOLD_TICKS);
+                } else {
+                    // the regulator's own closing step: about 1.5 N a tick on the
+                    // waffles' rigid pack, so the peak overshoots by little
+                    self.offset += CLOSE_STEP;
+                }
+            }
+            ExcursionStage::Holding(0) => self.stage = ExcursionStage::Falling,
+            ExcursionStage::Holding(n) => self.stage = ExcursionStage::Holding(n - 1),
+            ExcursionStage::Falling => {
+                self.offset = (self.offset - CLOSE_STEP).max(0.0);
+                if self.offset == 0.0 {
+                    self.stage = ExcursionStage::Done;
+                }
+            }
+            ExcursionStage::Done => return false,
+        }
+        true
+    }
 }
 
 /// Side approach at `p`: outwards from the arm's base, tilted down so the wrist stays
@@ -121,9 +188,22 @@ impl Run {
         ]
     }
 
-    /// Notes the start of a phase (an event at the next frame).
+    /// Notes the start of a phase (an event at the next frame) and sets the phase's
+    /// share of the execution noise, if any: on while reaching (fading out at the
+    /// reach's end, see [`Self::move_joints_to`]), none from the approach on, so the
+    /// fingers close where the expert meant them to. (Measured with 1.5 degrees, of
+    /// the 240 clean demonstrations: noise also on while holding, 28 failed — jars and
+    /// eggs dropped or slipped, waffles cracked; at half on the approach, 19 failed —
+    /// off-centre grasps; fading over the approach's start, 8 waffle packs cracked —
+    /// the displaced palm stopped the approach early, 7 mm high. The noiseless expert
+    /// fails none.)
     fn phase(&mut self, name: &str) {
         self.ep.note_phase(name);
+        let gain = match name {
+            "reach" => 1.0,
+            _ => 0.0,
+        };
+        self.ep.set_exec_noise_gain(gain);
     }
 
     fn tick(&mut self) -> Result<()> {
@@ -167,7 +247,10 @@ impl Run {
         speed: f64,
         palm: Option<[usize; 2]>,
     ) -> Result<()> {
-        let start = self.tool()?;
+        let start = match self.aimed {
+            Some(p) if self.noisy => p,
+            _ => self.tool()?,
+        };
         let dist = ((goal[0] - start[0]).powi(2)
             + (goal[1] - start[1]).powi(2)
             + (goal[2] - start[2]).powi(2))
@@ -181,7 +264,7 @@ impl Run {
             let p = [0, 1, 2].map(|i| start[i] + s * (goal[i] - start[i]));
             self.aim(p)?;
             if holding {
-                self.regulate();
+                self.hold();
             }
             self.tick()?;
             if self.ep.timed_out() {
@@ -200,11 +283,25 @@ impl Run {
         // settle on the goal
         for _ in 0..6 {
             if holding {
-                self.regulate();
+                self.hold();
             }
             self.tick()?;
         }
         Ok(())
+    }
+
+    /// One tick of holding: the grip excursion's, if one is under way, otherwise the
+    /// force regulation's.
+    fn hold(&mut self) {
+        let force = self.ep.grip_force();
+        if let Some(x) = &mut self.excursion {
+            let active = x.step(force);
+            self.ep.set_grip_offset(x.offset);
+            if active {
+                return;
+            }
+        }
+        self.regulate();
     }
 
     /// Moves in joint space to the IK solution at `goal` (for the first reach, when
@@ -242,16 +339,24 @@ impl Run {
             )));
         }
         let start = self.q;
-        let ticks = (1.5 * self.ep.scenario.control_hz) as usize;
-        for k in 1..=ticks {
-            let a = k as f64 / ticks as f64;
-            let s = a * a * (3.0 - 2.0 * a);
-            self.q = std::array::from_fn(|i| start[i] + s * (sol.q[i] - start[i]));
+        let hz = self.ep.scenario.control_hz;
+        let ticks = (1.5 * hz) as usize;
+        // execution noise fades out over the move's last ticks (and the settling),
+        // so the next move starts on the expert's path: the approach's palm check
+        // measures the real palm, and a displaced one stopped the approach early
+        let fade_from = (ticks + 6).saturating_sub((ExecNoise::RAMP_S * hz).ceil() as usize);
+        for k in 1..=ticks + 6 {
+            if k == fade_from {
+                self.ep.set_exec_noise_gain(0.0);
+            }
+            if k <= ticks {
+                let a = k as f64 / ticks as f64;
+                let s = a * a * (3.0 - 2.0 * a);
+                self.q = std::array::from_fn(|i| start[i] + s * (sol.q[i] - start[i]));
+            }
             self.tick()?;
         }
-        for _ in 0..6 {
-            self.tick()?;
-        }
+        self.aimed = Some(goal);
         Ok(())
     }
 
@@ -277,6 +382,7 @@ impl Run {
             )));
         }
         self.q = sol.q;
+        self.aimed = Some(p);
         Ok(())
     }
 }
@@ -430,8 +536,51 @@ pub fn run_expert_hooked(
     record: Option<RecordOptions>,
     hook: Option<TickHook>,
 ) -> Result<(Outcome, EpisodeRecord)> {
+    run_expert_perturbed(scenario, seed, fault, record, hook, ExecNoiseSpec::OFF)
+}
+
+/// The expert's execution noise (see [`crate::episode::ExecNoise`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExecNoiseSpec {
+    /// Standard deviation of each right-arm joint's offset (degrees); 0: off.
+    pub sigma_deg: f64,
+    /// Time constant of the offsets (s).
+    pub tau_s: f64,
+    /// One grip excursion during the carry of each clean episode (see [`Excursion`]):
+    /// to 1.5-2.5 times the expert's grip force, at most 70% of the force at which
+    /// this episode's object starts to break.
+    pub grip_excursions: bool,
+}
+
+impl ExecNoiseSpec {
+    pub const OFF: Self = Self {
+        sigma_deg: 0.0,
+        tau_s: 0.5,
+        grip_excursions: false,
+    };
+}
+
+/// [`run_expert_hooked`] with the servos sent the expert's targets plus execution
+/// noise while the record keeps the expert's targets (DART; see
+/// [`crate::episode::ExecNoise`]). The noise is drawn from the episode's seed.
+pub fn run_expert_perturbed(
+    scenario: &Scenario,
+    seed: u64,
+    fault: Fault,
+    record: Option<RecordOptions>,
+    hook: Option<TickHook>,
+    noise: ExecNoiseSpec,
+) -> Result<(Outcome, EpisodeRecord)> {
     let fault = fault.for_seed(seed);
     let mut ep = Episode::new(scenario, seed)?;
+    let noisy = noise.sigma_deg > 0.0;
+    if noisy {
+        ep.set_exec_noise(ExecNoise::new(
+            noise.sigma_deg.to_radians(),
+            noise.tau_s,
+            seed,
+        ));
+    }
     if let Some(opts) = record {
         ep.record(opts)?;
     }
@@ -463,6 +612,9 @@ pub fn run_expert_hooked(
         fault,
         watch: GraspWatch::default(),
         side_base: (exp.approach == Approach::Side).then_some(base),
+        aimed: None,
+        noisy,
+        excursion: None,
     };
     let grasp = [obj.pos[0], obj.pos[1], exp.grasp_height_m];
     // open to the object's width plus 8 mm a side
@@ -530,6 +682,22 @@ pub fn run_expert_hooked(
     let centre = scenario.task.target_centre;
     let t = [centre[0] + held[0], centre[1] + held[1]];
     run.phase("carry");
+    if noise.grip_excursions && fault == Fault::None {
+        let mut rng = haptic_sim::tactile::Rng::new(seed ^ 0x6E1F_EC05_0000_0013);
+        let limit = run
+            .ep
+            .damage
+            .iter()
+            .find(|(n, _)| *n == obj.name)
+            .map_or(f64::INFINITY, |(_, d)| d.model().distributed_limit_n());
+        let k = 1.5 + rng.uniform();
+        run.excursion = Some(Excursion {
+            delay: (rng.uniform() * 10.0) as usize,
+            peak_n: (k * run.force_goal).min(0.7 * limit),
+            offset: 0.0,
+            stage: ExcursionStage::Rising,
+        });
+    }
     run.move_to([t[0], t[1], lifted[2]], true)?;
     run.phase("place");
     let release_z = grasp[2] + 0.004;
@@ -548,6 +716,8 @@ pub fn run_expert_hooked(
     // release and retreat
     run.phase("release");
     run.watch.release();
+    run.excursion = None;
+    run.ep.set_grip_offset(0.0);
     run.grip = run.open;
     for _ in 0..12 {
         run.tick()?;

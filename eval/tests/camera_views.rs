@@ -135,6 +135,8 @@ fn camera_images_are_the_same_bytes_for_one_and_two_jobs() {
         width: 24,
         height: 24,
         shard: None,
+        exec_noise_deg: 0.0,
+        grip_excursions: false,
     };
     let (a, b) = (tmp("one"), tmp("two"));
     for (dir, jobs) in [(&a, 1), (&b, 2)] {

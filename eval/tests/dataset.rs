@@ -26,6 +26,8 @@ fn spec(scenario: &str, success: usize, faulty: usize, seed: u64) -> GenerateSpe
         width: 64,
         height: 64,
         shard: None,
+        exec_noise_deg: 0.0,
+        grip_excursions: false,
     }
 }
 

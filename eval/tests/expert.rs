@@ -110,3 +110,136 @@ fn same_seed_same_trajectory_sequentially_and_across_threads() {
     );
     assert_ne!(a.qpos_hash, d.qpos_hash, "different seeds must differ");
 }
+
+/// Execution noise (DART): during the reach the servos are sent the expert's targets
+/// plus the noise, the record keeps the expert's targets. So the recorded actions of
+/// the reach are the noiseless run's bit for bit while the arm's joint states stray
+/// from them by about the noise; from the approach on the noise is off, and the
+/// episode still succeeds; and a noisy episode is the same on every run.
+#[test]
+fn execution_noise_moves_the_arm_but_not_the_recorded_commands() {
+    use haptic_eval::episode::RecordOptions;
+    use haptic_eval::expert::{ExecNoiseSpec, run_expert_perturbed};
+    let s = Scenario::resolve("jar").unwrap();
+    let run = |sigma_deg: f64| {
+        let noise = ExecNoiseSpec {
+            sigma_deg,
+            ..ExecNoiseSpec::OFF
+        };
+        run_expert_perturbed(
+            &s,
+            3,
+            Fault::None,
+            Some(RecordOptions::default()),
+            None,
+            noise,
+        )
+        .unwrap()
+    };
+    let (plain_outcome, plain) = run(0.0);
+    let (noisy_outcome, noisy) = run(2.0);
+    assert!(
+        plain_outcome.success && noisy_outcome.success,
+        "{noisy_outcome:?}"
+    );
+    let approach = noisy
+        .events
+        .iter()
+        .find(|e| e.kind == "phase" && e.detail == "approach")
+        .expect("an approach phase")
+        .frame;
+    assert!(approach > 30, "the reach lasts over a second: {approach}");
+    // right arm joints 0..5 are columns 6..11 (degrees)
+    let mut dev_sq = 0.0;
+    let mut n = 0.0;
+    for t in 0..approach {
+        let (p, q) = (&plain.frames[t], &noisy.frames[t]);
+        assert_eq!(
+            p.action, q.action,
+            "frame {t}: the recorded command changed"
+        );
+        for j in 6..11 {
+            dev_sq += f64::from(q.state[j] - p.state[j]).powi(2);
+            n += 1.0;
+        }
+    }
+    let rms = (dev_sq / n).sqrt();
+    // the offsets are 2 degrees RMS while on; the reach's first frames start from
+    // the same pose and the noise fades out at its end, so somewhat less
+    assert!(
+        (0.5..2.5).contains(&rms),
+        "joint states strayed {rms:.2} deg RMS from the noiseless run's in the reach"
+    );
+    let (again_outcome, again) = run(2.0);
+    assert_eq!(again_outcome.qpos_hash, noisy_outcome.qpos_hash);
+    assert_eq!(again.frames.len(), noisy.frames.len());
+}
+
+/// Grip excursions: while carrying, the servo is sent a tighter grip than the expert
+/// commands, up to 1.5-2.5 times its grip force (at most 70% of the break load), and
+/// eased back. The record keeps the expert's steady command (looser than the measured
+/// gripper while the excursion lasts), the pads carry clearly more than in the plain
+/// run, and nothing breaks: the waffles' rigid pack is the tight case.
+#[test]
+fn grip_excursions_load_the_pads_but_not_the_recorded_commands() {
+    use haptic_eval::episode::{EpisodeRecord, RecordOptions};
+    use haptic_eval::expert::{ExecNoiseSpec, run_expert_perturbed};
+    for task in ["jar", "waffles"] {
+        let s = Scenario::resolve(task).unwrap();
+        let run = |grip_excursions: bool| {
+            let noise = ExecNoiseSpec {
+                grip_excursions,
+                ..ExecNoiseSpec::OFF
+            };
+            run_expert_perturbed(
+                &s,
+                4,
+                Fault::None,
+                Some(RecordOptions::default()),
+                None,
+                noise,
+            )
+            .unwrap()
+        };
+        // frames from the carry's start to the release's
+        let carry = |r: &EpisodeRecord| {
+            let at = |name: &str| {
+                r.events
+                    .iter()
+                    .find(|e| e.kind == "phase" && e.detail == name)
+                    .unwrap_or_else(|| panic!("{task}: no {name} phase"))
+                    .frame
+            };
+            at("carry")..at("release")
+        };
+        let (plain_outcome, plain) = run(false);
+        let (outcome, rec) = run(true);
+        assert!(plain_outcome.success, "{task}: {plain_outcome:?}");
+        assert!(outcome.success && !outcome.damage, "{task}: {outcome:?}");
+        let peak = |r: &EpisodeRecord| {
+            r.frames[carry(r)]
+                .iter()
+                .map(|f| 0.5 * (f.pad_force[0] + f.pad_force[1]))
+                .fold(0.0f32, f32::max)
+        };
+        let (p0, p1) = (peak(&plain), peak(&rec));
+        assert!(
+            p1 > 1.3 * p0,
+            "{task}: carry peak {p1:.1} N against {p0:.1} N without"
+        );
+        // right gripper: column 11 (0..100); in a regulated hold the command leads
+        // the measured gripper by a tenth of a unit; while the excursion squeezes the
+        // servo is a good part of a unit tighter (the waffles' rigid pack: 0.9)
+        let lead = |r: &EpisodeRecord| {
+            r.frames[carry(r)]
+                .iter()
+                .map(|f| f.action[11] - f.state[11])
+                .fold(f32::MIN, f32::max)
+        };
+        let (l0, l1) = (lead(&plain), lead(&rec));
+        assert!(
+            l0 < 0.3 && l1 > l0 + 0.5,
+            "{task}: command lead {l0:.2} / {l1:.2} units"
+        );
+    }
+}

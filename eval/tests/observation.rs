@@ -79,6 +79,8 @@ fn eval_observations_match_the_training_samples_of_the_same_frames() {
         width: 64,
         height: 64,
         shard: None,
+        exec_noise_deg: 0.0,
+        grip_excursions: false,
     };
     generate::generate(
         &spec,

@@ -134,6 +134,8 @@ fn dataset_replay_rebuilds_the_rollouts_poses_and_logs_rewards() {
         width: 32,
         height: 24,
         shard: None,
+        exec_noise_deg: 0.0,
+        grip_excursions: false,
     };
     generate::generate(
         &spec,

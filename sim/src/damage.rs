@@ -65,6 +65,16 @@ pub enum DamageModel {
 }
 
 impl DamageModel {
+    /// The squeeze between flat pads at which damage starts (N): the shell's
+    /// strength, the crack load, or the yield load.
+    pub fn distributed_limit_n(&self) -> f64 {
+        match self {
+            DamageModel::Brittle { strength_n, .. } => *strength_n,
+            DamageModel::Crushable { crack_n, .. } => *crack_n,
+            DamageModel::ElasticPlastic { yield_n, .. } => *yield_n,
+        }
+    }
+
     /// Checks the parameters; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, v: f64, allowed: &str| SimError::Invalid {
@@ -204,6 +214,11 @@ impl DamageTracker {
 
     pub fn state(&self) -> &DamageState {
         &self.state
+    }
+
+    /// The damage model with this episode's drawn parameters.
+    pub fn model(&self) -> &DamageModel {
+        &self.model
     }
 
     /// Updates the damage from the twin's current contacts (call after each step).

@@ -20,7 +20,7 @@ use super::encode::{EncodedEpisode, EpisodeOrigin, encode_episode, features};
 use super::writer::DatasetWriter;
 use super::{DatasetError, write_atomic};
 use crate::episode::{EpisodeRecord, RecordOptions};
-use crate::expert::{Fault, run_expert_recorded};
+use crate::expert::{ExecNoiseSpec, Fault, run_expert_perturbed};
 use crate::scenario::Scenario;
 
 /// The plan file in `meta/`.
@@ -38,6 +38,16 @@ pub struct GenerateSpec {
     pub height: u32,
     /// `(I, N)`: this run makes shard `I` of `N`.
     pub shard: Option<(usize, usize)>,
+    /// The expert's execution noise: standard deviation of each right-arm joint's
+    /// offset (degrees), 0 for none (see [`crate::episode::ExecNoise`]). Plans
+    /// written before it read 0.
+    #[serde(default)]
+    pub exec_noise_deg: f64,
+    /// One grip excursion during the carry of each clean episode (see
+    /// [`crate::expert::ExecNoiseSpec::grip_excursions`]). Plans written before it
+    /// read false.
+    #[serde(default)]
+    pub grip_excursions: bool,
 }
 
 /// Episode counts of one scenario.
@@ -83,6 +93,8 @@ impl GenerateSpec {
             width: 128,
             height: 128,
             shard: None,
+            exec_noise_deg: 0.0,
+            grip_excursions: false,
         }
     }
 
@@ -246,6 +258,11 @@ pub fn generate(
         .build()
         .map_err(|e| DatasetError::Invalid(format!("thread pool: {e}")))?;
     let mut result = Ok(());
+    let noise = ExecNoiseSpec {
+        sigma_deg: spec.exec_noise_deg,
+        grip_excursions: spec.grip_excursions,
+        ..ExecNoiseSpec::OFF
+    };
     std::thread::scope(|ts| {
         let (next, opts, scenarios, pool) = (&next, &opts, &scenarios, &pool);
         ts.spawn(move || {
@@ -260,7 +277,7 @@ pub fn generate(
                             let k = next.fetch_add(1, Ordering::SeqCst);
                             let Some(item) = todo.get(k) else { break };
                             let keep = resumed + k < keep_records;
-                            let r = run_one(item, &scenarios[&item.scenario], opts, keep);
+                            let r = run_one(item, &scenarios[&item.scenario], opts, keep, noise);
                             let failed = r.is_err();
                             if tx.send((k, r)).is_err() || failed {
                                 break;
@@ -344,6 +361,7 @@ fn run_one(
     scenario: &Scenario,
     opts: &RecordOptions,
     keep: bool,
+    noise: ExecNoiseSpec,
 ) -> Result<Ran, DatasetError> {
     let opts = &RecordOptions {
         body_poses: keep,
@@ -354,8 +372,9 @@ fn run_one(
         .parse()
         .map_err(|e: crate::EvalError| DatasetError::Invalid(e.to_string()))?;
     let t0 = std::time::Instant::now();
-    let (outcome, record) = run_expert_recorded(scenario, item.seed, fault, Some(opts.clone()))
-        .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+    let (outcome, record) =
+        run_expert_perturbed(scenario, item.seed, fault, Some(opts.clone()), None, noise)
+            .map_err(|e| DatasetError::Invalid(e.to_string()))?;
     let t1 = std::time::Instant::now();
     let origin = EpisodeOrigin {
         scenario: scenario.name.clone(),
