@@ -52,7 +52,7 @@ pub struct GenerateArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub exec_noise: Option<f64>,
     /// Grip excursions: in each clean episode the servo squeezes the carried object
-    /// to 1.5-2.5 times the expert's grip force (at most 70% of its break load) and
+    /// to 1.5-3 times the expert's grip force (at most 70% of the load that damages it) and
     /// eases back while the dataset records the expert's steady command, so
     /// demonstrations show how to get back from an overloaded grasp.
     #[arg(long)]

@@ -547,8 +547,8 @@ pub struct ExecNoiseSpec {
     /// Time constant of the offsets (s).
     pub tau_s: f64,
     /// One grip excursion during the carry of each clean episode (see [`Excursion`]):
-    /// to 1.5-2.5 times the expert's grip force, at most 70% of the force at which
-    /// this episode's object starts to break.
+    /// to 1.5-3 times the expert's grip force, at most 70% of the load that damages
+    /// this episode's object.
     pub grip_excursions: bool,
 }
 
@@ -689,8 +689,8 @@ pub fn run_expert_perturbed(
             .damage
             .iter()
             .find(|(n, _)| *n == obj.name)
-            .map_or(f64::INFINITY, |(_, d)| d.model().distributed_limit_n());
-        let k = 1.5 + rng.uniform();
+            .map_or(f64::INFINITY, |(_, d)| d.model().damaging_load_n());
+        let k = 1.5 + 1.5 * rng.uniform();
         run.excursion = Some(Excursion {
             delay: (rng.uniform() * 10.0) as usize,
             peak_n: (k * run.force_goal).min(0.7 * limit),

@@ -176,7 +176,7 @@ fn execution_noise_moves_the_arm_but_not_the_recorded_commands() {
 }
 
 /// Grip excursions: while carrying, the servo is sent a tighter grip than the expert
-/// commands, up to 1.5-2.5 times its grip force (at most 70% of the break load), and
+/// commands, up to 1.5-3 times its grip force (at most 70% of the damaging load), and
 /// eased back. The record keeps the expert's steady command (looser than the measured
 /// gripper while the excursion lasts), the pads carry clearly more than in the plain
 /// run, and nothing breaks: the waffles' rigid pack is the tight case.

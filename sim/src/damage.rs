@@ -65,13 +65,18 @@ pub enum DamageModel {
 }
 
 impl DamageModel {
-    /// The squeeze between flat pads at which damage starts (N): the shell's
-    /// strength, the crack load, or the yield load.
-    pub fn distributed_limit_n(&self) -> f64 {
+    /// The steady squeeze between flat pads at which the object counts as damaged
+    /// (N): the shell's strength, the crack load, or the load whose permanent dent
+    /// reaches the tolerance (yield + tolerance / plastic rate).
+    pub fn damaging_load_n(&self) -> f64 {
         match self {
             DamageModel::Brittle { strength_n, .. } => *strength_n,
             DamageModel::Crushable { crack_n, .. } => *crack_n,
-            DamageModel::ElasticPlastic { yield_n, .. } => *yield_n,
+            DamageModel::ElasticPlastic {
+                yield_n,
+                plastic_m_per_n,
+                tolerance_m,
+            } => yield_n + tolerance_m / plastic_m_per_n.max(1e-12),
         }
     }
 
