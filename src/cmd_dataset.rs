@@ -48,7 +48,7 @@ pub struct GenerateArgs {
     /// Execution noise (DART): the right arm's servos get the expert's joint targets
     /// plus a smooth random offset of this standard deviation per joint (degrees),
     /// while the dataset records the expert's targets, so demonstrations show how to
-    /// get back to the path. 0: none. Default: none, or `--paper`'s.
+    /// get back to the path. 0 or absent: none (`--paper` too).
     #[arg(long, allow_hyphen_values = true)]
     pub exec_noise: Option<f64>,
     /// Grip excursions: in each clean episode the servo squeezes the carried object
