@@ -2,12 +2,13 @@
 //! ones fail the way their fault says, and an episode is the same bit for bit however
 //! it is scheduled.
 
-use haptic_eval::expert::{Fault, run_expert};
+use haptic_eval::episode::{EpisodeRecord, Outcome, RecordOptions};
+use haptic_eval::expert::{ExecNoiseSpec, Fault, run_expert, run_expert_perturbed};
 use haptic_eval::scenario::Scenario;
 
 const TASKS: [&str; 3] = ["jar", "waffles", "egg"];
 
-fn outcomes(task: &str, fault: Fault) -> Vec<haptic_eval::episode::Outcome> {
+fn outcomes(task: &str, fault: Fault) -> Vec<Outcome> {
     let s = Scenario::resolve(task).unwrap();
     (0..20)
         .map(|seed| run_expert(&s, seed, fault).unwrap())
@@ -111,6 +112,20 @@ fn same_seed_same_trajectory_sequentially_and_across_threads() {
     assert_ne!(a.qpos_hash, d.qpos_hash, "different seeds must differ");
 }
 
+/// A clean, recorded expert episode of `task` for `seed` with `noise`.
+fn recorded(task: &str, seed: u64, noise: ExecNoiseSpec) -> (Outcome, EpisodeRecord) {
+    let s = Scenario::resolve(task).unwrap();
+    run_expert_perturbed(
+        &s,
+        seed,
+        Fault::None,
+        Some(RecordOptions::default()),
+        None,
+        noise,
+    )
+    .unwrap()
+}
+
 /// Execution noise (DART): during the reach the servos are sent the expert's targets
 /// plus the noise, the record keeps the expert's targets. So the recorded actions of
 /// the reach are the noiseless run's bit for bit while the arm's joint states stray
@@ -118,23 +133,15 @@ fn same_seed_same_trajectory_sequentially_and_across_threads() {
 /// episode still succeeds; and a noisy episode is the same on every run.
 #[test]
 fn execution_noise_moves_the_arm_but_not_the_recorded_commands() {
-    use haptic_eval::episode::RecordOptions;
-    use haptic_eval::expert::{ExecNoiseSpec, run_expert_perturbed};
-    let s = Scenario::resolve("jar").unwrap();
     let run = |sigma_deg: f64| {
-        let noise = ExecNoiseSpec {
-            sigma_deg,
-            ..ExecNoiseSpec::OFF
-        };
-        run_expert_perturbed(
-            &s,
+        recorded(
+            "jar",
             3,
-            Fault::None,
-            Some(RecordOptions::default()),
-            None,
-            noise,
+            ExecNoiseSpec {
+                sigma_deg,
+                ..ExecNoiseSpec::OFF
+            },
         )
-        .unwrap()
     };
     let (plain_outcome, plain) = run(0.0);
     let (noisy_outcome, noisy) = run(2.0);
@@ -182,24 +189,16 @@ fn execution_noise_moves_the_arm_but_not_the_recorded_commands() {
 /// run, and nothing breaks: the waffles' rigid pack is the tight case.
 #[test]
 fn grip_excursions_load_the_pads_but_not_the_recorded_commands() {
-    use haptic_eval::episode::{EpisodeRecord, RecordOptions};
-    use haptic_eval::expert::{ExecNoiseSpec, run_expert_perturbed};
     for task in ["jar", "waffles"] {
-        let s = Scenario::resolve(task).unwrap();
         let run = |grip_excursions: bool| {
-            let noise = ExecNoiseSpec {
-                grip_excursions,
-                ..ExecNoiseSpec::OFF
-            };
-            run_expert_perturbed(
-                &s,
+            recorded(
+                task,
                 4,
-                Fault::None,
-                Some(RecordOptions::default()),
-                None,
-                noise,
+                ExecNoiseSpec {
+                    grip_excursions,
+                    ..ExecNoiseSpec::OFF
+                },
             )
-            .unwrap()
         };
         // frames from the carry's start to the release's
         let carry = |r: &EpisodeRecord| {
