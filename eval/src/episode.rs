@@ -419,8 +419,6 @@ impl Episode {
         }
     }
 
-    /// Notes that the scripted expert starts phase `name` with the next tick (an event
-    /// of kind `phase` at the next frame; no-op when not recording).
     /// Perturbs the right arm's executed targets from now on (see [`ExecNoise`]);
     /// the recorded actions stay the commanded targets.
     pub fn set_exec_noise(&mut self, noise: ExecNoise) {
@@ -441,6 +439,8 @@ impl Episode {
         self.grip_offset = rad;
     }
 
+    /// Notes that the scripted expert starts phase `name` with the next tick (an event
+    /// of kind `phase` at the next frame; no-op when not recording).
     pub fn note_phase(&mut self, name: &str) {
         let frame = self.ticks;
         if let Some(r) = &mut self.recorder {
