@@ -82,11 +82,19 @@ pub struct TrainArgs {
     /// [w_min, w_max]; default 0.25).
     #[arg(long)]
     pub rwfm_alpha: Option<f64>,
+    /// Teacher: SA-RWFM's lower weight clip w_min (default the paper's 0.25).
+    #[arg(long)]
+    pub rwfm_w_min: Option<f64>,
     /// Teacher: also take the reward as a condition of the action expert (on; the
     /// episode's score, asked for its 90th percentile when acting), or only weight
     /// the samples by it (off; measured better, see policy/README.md).
     #[arg(long, default_value = "off")]
     pub reward_condition: String,
+    /// Teacher: what its tactile maps are divided by before the encoder: sensor (the
+    /// 9 N saturation of a taxel) or dataset (the paper's p99 of the dataset's
+    /// in-contact readings, the reward calibration's scale).
+    #[arg(long, default_value = "sensor")]
+    pub tactile_scale: String,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -188,11 +196,16 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &a.common.out,
         &TrainOptions {
             rwfm_alpha: a.rwfm_alpha,
+            rwfm_w_min: a.rwfm_w_min,
             reward_condition: match a.reward_condition.as_str() {
                 "on" => true,
                 "off" => false,
                 other => bail!("--reward-condition `{other}`: allowed on, off"),
             },
+            tactile_scale: a
+                .tactile_scale
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("--tactile-scale {e}"))?,
             ..options(&a.common, a.resume)?
         },
         &mut on_step(&pb),

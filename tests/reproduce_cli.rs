@@ -74,9 +74,32 @@ fn reproduce_tiny_writes_every_report() {
             .is_some_and(|d| d > 0),
         "{teacher}"
     );
+    // by default the teacher divides its maps by the sensor's 9 N saturation
+    assert_eq!(
+        teacher["model"]["norm"]["tactile_scale_n"].as_f64(),
+        Some(9.0),
+        "{teacher}"
+    );
     train_snapshots_noise_and_curves(&out);
     reward_condition(&out);
+    tactile_scale_and_weight_floor(&out);
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// A 2-step teacher from the tiny run's baseline and dataset, written to
+/// `out/dir/t.safetensors`, with `args` added.
+fn train_teacher(out: &std::path::Path, dir: &str, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+        .args(["train", "--kind", "teacher", "--steps", "2", "--batch", "4"])
+        .args(args)
+        .arg("--baseline")
+        .arg(out.join("models/baseline.safetensors"))
+        .arg("--dataset")
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join(dir).join("t.safetensors"))
+        .output()
+        .unwrap()
 }
 
 /// `train --kind teacher --reward-condition on` writes one target per task (each a
@@ -84,19 +107,7 @@ fn reproduce_tiny_writes_every_report() {
 /// reward tables for it and the student keeps the condition; a bad value is named.
 fn reward_condition(out: &std::path::Path) {
     let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
-    let teacher = |flag: &str| {
-        bin()
-            .args(["train", "--kind", "teacher", "--steps", "2", "--batch", "4"])
-            .args(["--reward-condition", flag])
-            .arg("--baseline")
-            .arg(out.join("models/baseline.safetensors"))
-            .arg("--dataset")
-            .arg(out.join("dataset"))
-            .arg("--out")
-            .arg(out.join("rc/t.safetensors"))
-            .output()
-            .unwrap()
-    };
+    let teacher = |flag: &str| train_teacher(out, "rc", &["--reward-condition", flag]);
     let o = teacher("maybe");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -132,6 +143,42 @@ fn reward_condition(out: &std::path::Path) {
     // without a terminal the progress bar hides, but the stages are still said
     assert!(err.contains("stage 1") && err.contains("stage 3"), "{err}");
     assert_eq!(read("s.json")["model"]["reward_condition"], rc);
+}
+
+/// `train --kind teacher --tactile-scale dataset` divides the maps by the reward
+/// calibration's scale (the p99 of the in-contact readings); a bad scale name and a
+/// weight floor SA-RWFM cannot use are refused by name.
+fn tactile_scale_and_weight_floor(out: &std::path::Path) {
+    let teacher = |args: &[&str]| train_teacher(out, "ts", args);
+    let o = teacher(&["--tactile-scale", "maybe"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--tactile-scale `maybe`"),
+        "{err}"
+    );
+    let o = teacher(&["--rwfm-w-min", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("rwfm.w_min") && !err.contains("panicked"),
+        "{err}"
+    );
+    let o = teacher(&["--tactile-scale", "dataset", "--rwfm-w-min", "0.05"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |p: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let t = read(out.join("ts/t.json"));
+    let cal = read(out.join("dataset/meta/rewards/calibration.json"));
+    let (n, scale) = (
+        t["model"]["norm"]["tactile_scale_n"].as_f64().unwrap(),
+        cal["scale"].as_f64().unwrap(),
+    );
+    assert!((n - scale).abs() <= 1e-6 * scale, "{n} against {scale}");
+    assert_eq!(
+        t["train"]["config"]["rwfm"]["w_min"].as_f64(),
+        Some(0.05),
+        "{t}"
+    );
 }
 
 /// On the tiny dataset: `train --snapshot-every` keeps the checkpoints along the way,

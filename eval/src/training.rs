@@ -261,6 +261,36 @@ impl TrainSet {
         }
     }
 
+    /// The p99 of every in-contact taxel reading (above the reward's
+    /// `contact_taxel_n`, raw N) of every frame, both pads: the reward calibration's
+    /// `scale` when the set holds the whole dataset. Errors without tactile maps or
+    /// without a touching taxel.
+    pub fn tactile_p99(&self) -> Result<f32, DatasetError> {
+        let cfg = crate::reward::RewardConfig::default();
+        let mut readings = vec![];
+        for ep in &self.episodes {
+            let maps = ep.tactile.as_ref().ok_or_else(|| {
+                DatasetError::Invalid("the training set was read without tactile maps".into())
+            })?;
+            readings.extend(
+                maps.iter()
+                    .flatten()
+                    .flatten()
+                    .flatten()
+                    .map(|&v| f64::from(v))
+                    .filter(|&v| v > cfg.contact_taxel_n),
+            );
+        }
+        crate::reward::stats::quantile(&readings, cfg.scale_quantile)
+            .map(|q| q as f32)
+            .ok_or_else(|| {
+                DatasetError::Invalid(format!(
+                    "no taxel of the training set reads above {} N: no dataset-level tactile scale",
+                    cfg.contact_taxel_n
+                ))
+            })
+    }
+
     /// SA-RWFM scores of samples: chunk return and episode reward from the reward
     /// tables, grouped by task.
     pub fn scores(&self, idx: &[(usize, usize)]) -> Result<RewardScores, DatasetError> {
@@ -499,6 +529,8 @@ pub struct TrainOptions {
     pub gripper_loss_weight: f64,
     /// SA-RWFM's advantage temperature `α` (teacher; `None`: `RwfmConfig`'s 0.25).
     pub rwfm_alpha: Option<f64>,
+    /// SA-RWFM's lower weight clip `w_min` (teacher; `None`: the paper's 0.25).
+    pub rwfm_w_min: Option<f64>,
     /// A new teacher takes the reward as a condition of its action expert (see
     /// `haptic_policy::RewardCondition`); its student keeps the teacher's choice.
     /// Off by default: measured at paper scale (validation seeds 2000-2019, 60
@@ -513,6 +545,35 @@ pub struct TrainOptions {
     /// floor scored 48.3% on the test seeds 1000-1019 against 35.0% stopped at 2000
     /// (policy/README.md).
     pub decay_steps: Option<u64>,
+    /// What a new teacher divides its tactile maps by before the encoder (a resumed
+    /// run and a student keep their checkpoint's scale).
+    pub tactile_scale: TactileScale,
+}
+
+/// The divisor of a new teacher's tactile maps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TactileScale {
+    /// The sensor's saturation, 9 N a taxel: maps in `[0, 1]` by the datasheet.
+    #[default]
+    Sensor,
+    /// The paper's dataset-level scale (§III-A, "Raw tactile readings are normalized
+    /// using a dataset-level scale estimated from the 99th percentile of the tactile
+    /// signal"): the p99 of the training set's in-contact taxel readings, the same
+    /// number the reward's calibration calls `scale` ([`TrainSet::tactile_p99`]).
+    Dataset,
+}
+
+impl std::str::FromStr for TactileScale {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "sensor" => Ok(Self::Sensor),
+            "dataset" => Ok(Self::Dataset),
+            other => Err(format!(
+                "`{other}`: allowed sensor (9 N a taxel), dataset (p99 of the in-contact readings)"
+            )),
+        }
+    }
 }
 
 /// The quantile of a task's training reward scores that a reward-conditioned policy is
@@ -567,8 +628,10 @@ impl Default for TrainOptions {
             ema_decay: EMA_DECAY,
             gripper_loss_weight: 1.0,
             rwfm_alpha: None,
+            rwfm_w_min: None,
             reward_condition: false,
             decay_steps: None,
+            tactile_scale: TactileScale::Sensor,
         }
     }
 }
@@ -697,16 +760,19 @@ pub fn train(
             )
         })?;
         let (bm, bp, _) = load_model(base).map_err(perr)?;
+        let set = read(bm.config())?;
         let condition = if opts.reward_condition {
-            let set = read(bm.config())?;
-            let rc = set.reward_condition(bm.config(), &set.split_validation(5).0)?;
-            read_early = Some(set);
-            Some(rc)
+            Some(set.reward_condition(bm.config(), &set.split_validation(5).0)?)
         } else {
             None
         };
+        let scale = match opts.tactile_scale {
+            TactileScale::Sensor => None,
+            TactileScale::Dataset => Some(set.tactile_p99()?),
+        };
+        read_early = Some(set);
         let (tm, tp, reference) =
-            teacher_from_baseline(&bm, &bp, opts.seed, condition).map_err(perr)?;
+            teacher_from_baseline(&bm, &bp, opts.seed, condition, scale).map_err(perr)?;
         let mut t = Trainer::new(tm, tp, train_config(opts)).map_err(perr)?;
         t.set_anchor(Some(reference)).map_err(perr)?;
         t
@@ -825,6 +891,9 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
     c.optimizer.min_lr = opts.lr / 10.0;
     if let Some(a) = opts.rwfm_alpha {
         c.rwfm.alpha = a;
+    }
+    if let Some(w) = opts.rwfm_w_min {
+        c.rwfm.w_min = w;
     }
     c
 }

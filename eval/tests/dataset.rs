@@ -228,9 +228,11 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
     };
     run(&s, &out, 2);
     let ds = Dataset::open(&out).unwrap();
-    let r = rewards::reward_dataset(&ds, &RewardConfig::default()).unwrap();
     // the pads see ordinary grasps: loaded pads register, on several taxels
     let touch = haptic_eval::dataset::touch::measure(&ds, &RewardConfig::default()).unwrap();
+    // (statistics write nothing into the dataset)
+    assert!(!out.join("meta/rewards").exists());
+    let r = rewards::reward_dataset(&ds, &RewardConfig::default()).unwrap();
     for (task, t) in &touch.tasks {
         let clean = &t.kinds["none"];
         assert!(clean.loaded_pad_frames > 100, "{task}: {clean:?}");
@@ -346,6 +348,27 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
     ] {
         assert!(cal[k].is_number(), "calibration.json lacks {k}");
     }
+    // a teacher's dataset-level tactile scale is the reward calibration's
+    let set = haptic_eval::training::read_train_set(
+        std::slice::from_ref(&ds),
+        &haptic_policy::ModelConfig::so101(
+            haptic_policy::PolicyKind::Teacher,
+            haptic_policy::ObsMode::State,
+        ),
+        haptic_eval::training::ReadOptions {
+            tactile: true,
+            rewards: false,
+            stride: 1,
+        },
+    )
+    .unwrap();
+    let p99 = f64::from(set.tactile_p99().unwrap());
+    let scale = cal["scale"].as_f64().unwrap();
+    assert!(
+        (p99 - scale).abs() <= 1e-6 * scale,
+        "p99 {p99} N against the calibration's {scale} N"
+    );
+    assert!(p99 < 9.0, "{p99}");
     std::fs::remove_dir_all(&out).ok();
 }
 

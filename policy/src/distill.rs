@@ -267,7 +267,8 @@ pub fn student_from_teacher(
 /// The teacher's initialisation from the baseline (before SA-RWFM): every baseline
 /// tensor copied; `W_T = [W_baseline | 0]`, `b_T = b_baseline` (so the fresh teacher
 /// ignores touch and acts exactly as the baseline); the tactile encoder drawn fresh
-/// from `seed`. With a `reward_condition` the teacher also gets the reward's map,
+/// from `seed`; `tactile_scale_n` (N) replaces the baseline's tactile scale (the
+/// maps' divisor before the encoder). With a `reward_condition` the teacher also gets the reward's map,
 /// zero at the start (so it still acts as the baseline). Also returns θ0 for the
 /// [`crate::sarwfm::Anchor`]: the baseline's tensors (the anchor compares
 /// `W_T[:, :arm_dof]` with the baseline's `W`; the tactile encoder and the reward
@@ -277,6 +278,7 @@ pub fn teacher_from_baseline(
     baseline_params: &ParamStore,
     seed: u64,
     reward_condition: Option<RewardCondition>,
+    tactile_scale_n: Option<f32>,
 ) -> Result<(FlowModel, ParamStore, BTreeMap<String, Tensor>)> {
     let bcfg = baseline.config();
     if bcfg.kind == PolicyKind::Teacher {
@@ -285,6 +287,9 @@ pub fn teacher_from_baseline(
     let mut tcfg = bcfg.clone();
     tcfg.kind = PolicyKind::Teacher;
     tcfg.reward_condition = reward_condition;
+    if let Some(n) = tactile_scale_n {
+        tcfg.norm.tactile_scale_n = n;
+    }
     let params = ParamStore::new(seed);
     let teacher = FlowModel::new(&tcfg, params.var_builder(baseline.device()))?;
     let reference = baseline_params.snapshot()?;

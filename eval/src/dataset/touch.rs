@@ -16,7 +16,7 @@ use serde::Serialize;
 use super::encode::{TACTILE, TACTILE_FORCE};
 use super::reader::Dataset;
 use super::{DatasetError, rewards};
-use crate::reward::RewardConfig;
+use crate::reward::{RewardConfig, compute_rewards};
 
 /// A pad carrying more than this solved normal force (N) is "loaded".
 pub const LOADED_N: f64 = 2.0;
@@ -87,10 +87,13 @@ fn median(v: &mut [usize]) -> f64 {
 }
 
 /// Measures `ds` (one of our datasets: it needs the outcome metadata) with the reward
-/// computed under `cfg`.
+/// computed under `cfg`. Reads each episode's maps once and writes nothing: the
+/// dataset's `meta/rewards/` stay those of its last `haptic-twin reward`.
 pub fn measure(ds: &Dataset, cfg: &RewardConfig) -> Result<TouchReport, DatasetError> {
     ds.require(&[TACTILE, TACTILE_FORCE], "tactile statistics")?;
-    let out = rewards::reward_dataset(ds, cfg)?;
+    let inputs = rewards::reward_inputs(ds, cfg.gripper_lead as f32)?;
+    let out =
+        compute_rewards(&inputs, cfg).map_err(|e| DatasetError::Invalid(format!("reward: {e}")))?;
     // per episode: did the slip flag fire
     let mut slipped: BTreeMap<i64, bool> = BTreeMap::new();
     for s in &out.steps {
@@ -111,7 +114,7 @@ pub fn measure(ds: &Dataset, cfg: &RewardConfig) -> Result<TouchReport, DatasetE
         r_step: Vec<f64>,
     }
     let mut acc: BTreeMap<(String, String), Acc> = BTreeMap::new();
-    for (k, meta) in ds.episodes().iter().enumerate() {
+    for ((k, meta), input) in ds.episodes().iter().enumerate().zip(&inputs) {
         let Some(o) = &meta.outcome else {
             return Err(DatasetError::Invalid(format!(
                 "{}: episode {} has no outcome metadata (tactile stats needs one of haptic-twin's datasets)",
@@ -119,21 +122,18 @@ pub fn measure(ds: &Dataset, cfg: &RewardConfig) -> Result<TouchReport, DatasetE
                 meta.episode_index
             )));
         };
-        let frames = ds.episode(k, Some(&[TACTILE, TACTILE_FORCE]))?;
-        let maps = frames.rows_f32(TACTILE, 200)?;
-        let forces = frames.rows_f32(TACTILE_FORCE, 2)?;
+        let forces = ds
+            .episode(k, Some(&[TACTILE_FORCE]))?
+            .rows_f32(TACTILE_FORCE, 2)?;
         let a = acc
             .entry((o.scenario.clone(), o.fault.clone()))
             .or_default();
         a.episodes += 1;
-        for (m, f) in maps.iter().zip(&forces) {
+        for (m, f) in input.tactile.iter().zip(&forces) {
             for pad in 0..2 {
                 if f[pad] as f64 > LOADED_N {
                     a.loaded += 1;
-                    let on = m[pad * 100..(pad + 1) * 100]
-                        .iter()
-                        .filter(|v| **v > 0.0)
-                        .count();
+                    let on = m[pad].iter().flatten().filter(|v| **v > 0.0).count();
                     if on > 0 {
                         a.registered += 1;
                     }

@@ -15,7 +15,8 @@ use crate::common::{
 fn trained_teacher() -> (FlowModel, ParamStore) {
     let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
     let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
-    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None).unwrap();
+    let (teacher, tparams, theta0) =
+        teacher_from_baseline(&baseline, &bparams, 2, None, None).unwrap();
     let mut trainer = Trainer::new(teacher, tparams, TrainConfig::default()).unwrap();
     trainer.set_anchor(Some(theta0)).unwrap();
     let batch = random_batch(trainer.model().config(), 6, 4);
@@ -35,7 +36,8 @@ fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
     let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
     let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
     randomize_output_layer(&bparams, 5, 0.05);
-    let (teacher, tparams, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None).unwrap();
+    let (teacher, tparams, theta0) =
+        teacher_from_baseline(&baseline, &bparams, 2, None, None).unwrap();
     let w_t = tparams.var(STATE_PROJ_WEIGHT).unwrap();
     assert_eq!(w_t.dims(), &[32, 134], "W_T ∈ R^{{32×134}}");
     let w_b = bparams.var(STATE_PROJ_WEIGHT).unwrap();
@@ -267,7 +269,7 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
         target: vec![0.5; tasks],
     };
     let (teacher, tparams, theta0) =
-        teacher_from_baseline(&baseline, &bparams, 2, Some(rc.clone())).unwrap();
+        teacher_from_baseline(&baseline, &bparams, 2, Some(rc.clone()), None).unwrap();
     assert_eq!(teacher.config().reward_condition.as_ref(), Some(&rc));
     let map: Vec<String> = tparams
         .names()
