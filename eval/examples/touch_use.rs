@@ -71,7 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
             seen += 1;
-            if seen % every != 0 {
+            if !seen.is_multiple_of(every) {
                 continue;
             }
             let s = set.sample(&cfg, (e, t));
