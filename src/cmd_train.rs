@@ -180,6 +180,20 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
             bail!("--kind `{other}`: allowed baseline, teacher (students come from `distill`)")
         }
     };
+    if kind == PolicyKind::Baseline {
+        let teacher_only = [
+            ("--rwfm-alpha", a.rwfm_alpha.is_some()),
+            ("--rwfm-w-min", a.rwfm_w_min.is_some()),
+            ("--reward-condition", a.reward_condition != "off"),
+            ("--tactile-scale", a.tactile_scale != "sensor"),
+            ("--baseline", a.baseline.is_some()),
+        ];
+        if let Some((flag, _)) = teacher_only.iter().find(|(_, set)| *set) {
+            bail!(
+                "{flag} is a teacher's option: a baseline has no SA-RWFM weights, reward or touch"
+            );
+        }
+    }
     let obs = match a.obs.as_str() {
         "state" => ObsMode::State,
         "images" => ObsMode::Images,

@@ -162,6 +162,22 @@ fn tactile_scale_and_weight_floor(out: &std::path::Path) {
         !o.status.success() && err.contains("rwfm.w_min") && !err.contains("panicked"),
         "{err}"
     );
+    // a baseline refuses the teacher's options instead of ignoring them
+    let o = Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+        .args([
+            "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
+        ])
+        .args(["--tactile-scale", "dataset", "--dataset"])
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join("ts/b.safetensors"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--tactile-scale is a teacher's option"),
+        "{err}"
+    );
     let o = teacher(&["--tactile-scale", "dataset", "--rwfm-w-min", "0.05"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let read = |p: std::path::PathBuf| -> serde_json::Value {

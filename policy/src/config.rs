@@ -70,7 +70,9 @@ pub struct Normalization {
     /// Object pose standard deviation, `object_dim` values (> 0).
     pub object_std: Vec<f32>,
     /// Tactile scale (N): maps are divided by it before the encoder. The paper uses
-    /// a dataset-level 99th percentile; the default is the sensor's 9 N saturation.
+    /// a dataset-level 99th percentile (`train --tactile-scale dataset`); the default
+    /// is the sensor's 9 N saturation, which measured better (policy/README.md,
+    /// session 12).
     pub tactile_scale_n: f32,
     /// Which action values the model predicts relative to the joint state of the
     /// chunk's observation (`a − q`, the "delta actions" of π0-style policies), one
