@@ -35,6 +35,11 @@ pub struct EvalArgs {
     /// sync: steps of each chunk executed before the next request (default: all K).
     #[arg(long)]
     pub action_steps: Option<usize>,
+    /// sync: temporal ensembling (ACT's) of overlapping chunks with decay M: each
+    /// executed action is the mean of every kept chunk's step for that tick, weight
+    /// exp(-M i), i = 0 the oldest (0: a plain mean). Needs --action-steps k < K.
+    #[arg(long)]
+    pub ensemble: Option<f32>,
     /// Checkpoint policies: scale of the sampler's starting noise, x_0 ~ N(0, s²)
     /// (default: each checkpoint's `noise_scale`; 1 samples as trained, 0 is
     /// deterministic).
@@ -110,6 +115,7 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             mode,
             latency_ms: a.latency_ms,
             action_steps: a.action_steps,
+            ensemble: a.ensemble,
             ..LoopConfig::default()
         },
         jobs,

@@ -95,6 +95,11 @@ pub struct TrainArgs {
     /// in-contact readings, the reward calibration's scale).
     #[arg(long, default_value = "sensor")]
     pub tactile_scale: String,
+    /// Teacher: multiply each training sample's tactile maps by a gain drawn
+    /// log-uniformly from [1/R, R] (1: off), so the load's magnitude alone cannot set
+    /// the grip.
+    #[arg(long, default_value_t = 1.0)]
+    pub tactile_gain: f32,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -186,6 +191,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
             ("--rwfm-w-min", a.rwfm_w_min.is_some()),
             ("--reward-condition", a.reward_condition != "off"),
             ("--tactile-scale", a.tactile_scale != "sensor"),
+            ("--tactile-gain", a.tactile_gain != 1.0),
             ("--baseline", a.baseline.is_some()),
         ];
         if let Some((flag, _)) = teacher_only.iter().find(|(_, set)| *set) {
@@ -220,6 +226,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
                 .tactile_scale
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--tactile-scale {e}"))?,
+            tactile_gain: a.tactile_gain,
             ..options(&a.common, a.resume)?
         },
         &mut on_step(&pb),

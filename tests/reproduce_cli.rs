@@ -83,14 +83,21 @@ fn reproduce_tiny_writes_every_report() {
     train_snapshots_noise_and_curves(&out);
     reward_condition(&out);
     tactile_scale_and_weight_floor(&out);
+    tactile_gain(&out);
     std::fs::remove_dir_all(&out).ok();
 }
 
 /// A 2-step teacher from the tiny run's baseline and dataset, written to
-/// `out/dir/t.safetensors`, with `args` added.
+/// `out/dir/t.safetensors`, with `args` added (batch 4 unless they set one).
 fn train_teacher(out: &std::path::Path, dir: &str, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
-        .args(["train", "--kind", "teacher", "--steps", "2", "--batch", "4"])
+        .args(["train", "--kind", "teacher", "--steps", "2"])
+        .args(
+            (!args.contains(&"--batch"))
+                .then_some(["--batch", "4"])
+                .into_iter()
+                .flatten(),
+        )
         .args(args)
         .arg("--baseline")
         .arg(out.join("models/baseline.safetensors"))
@@ -194,6 +201,37 @@ fn tactile_scale_and_weight_floor(out: &std::path::Path) {
         t["train"]["config"]["rwfm"]["w_min"].as_f64(),
         Some(0.05),
         "{t}"
+    );
+}
+
+/// `train --kind teacher --tactile-gain R` rescales the maps the teacher trains on
+/// (the second step's loss moves with them: the teacher starts as its baseline, its
+/// touch weights at zero, so the first step's cannot; a run without the option
+/// repeats itself to the bit); a range that is no range is refused by name.
+fn tactile_gain(out: &std::path::Path) {
+    let second_loss = |dir: &str, args: &[&str]| -> String {
+        let mut a = vec!["--batch", "32"];
+        a.extend_from_slice(args);
+        let o = train_teacher(out, dir, &a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(out.join(dir).join("t.loss.csv")).unwrap();
+        csv.lines()
+            .nth(2)
+            .unwrap()
+            .split(',')
+            .nth(1)
+            .unwrap()
+            .to_string()
+    };
+    let plain = second_loss("tg-plain", &[]);
+    assert_eq!(plain, second_loss("tg-again", &[]), "same seed, same step");
+    let jittered = second_loss("tg-3", &["--tactile-gain", "3"]);
+    assert_ne!(plain, jittered, "the gains reach the batch");
+    let o = train_teacher(out, "tg-bad", &["--tactile-gain", "0.5"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("tactile gain 0.5") && !err.contains("panicked"),
+        "{err}"
     );
 }
 

@@ -267,21 +267,14 @@ impl TrainSet {
     /// without a touching taxel.
     pub fn tactile_p99(&self) -> Result<f32, DatasetError> {
         let cfg = crate::reward::RewardConfig::default();
-        let mut readings = vec![];
+        let mut frames = vec![];
         for ep in &self.episodes {
             let maps = ep.tactile.as_ref().ok_or_else(|| {
                 DatasetError::Invalid("the training set was read without tactile maps".into())
             })?;
-            readings.extend(
-                maps.iter()
-                    .flatten()
-                    .flatten()
-                    .flatten()
-                    .map(|&v| f64::from(v))
-                    .filter(|&v| v > cfg.contact_taxel_n),
-            );
+            frames.extend(maps.iter());
         }
-        crate::reward::stats::quantile(&readings, cfg.scale_quantile)
+        crate::reward::calibration::in_contact_quantile(frames, &cfg)
             .map(|q| q as f32)
             .ok_or_else(|| {
                 DatasetError::Invalid(format!(
@@ -548,6 +541,13 @@ pub struct TrainOptions {
     /// What a new teacher divides its tactile maps by before the encoder (a resumed
     /// run and a student keep their checkpoint's scale).
     pub tactile_scale: TactileScale,
+    /// Teacher: each training sample's tactile maps are multiplied by a gain drawn
+    /// log-uniformly from `[1/r, r]` (1 = off), the label kept. A taxel array's gain
+    /// drifts with temperature and wear by tens of percent, and a policy robust to it
+    /// cannot read the overall load's magnitude as a command, only where and when the
+    /// pads touch. Built against the measured feedback of session 12 (the teacher
+    /// squeezes harder the harder it feels, policy/README.md).
+    pub tactile_gain: f32,
 }
 
 /// The divisor of a new teacher's tactile maps.
@@ -632,6 +632,7 @@ impl Default for TrainOptions {
             reward_condition: false,
             decay_steps: None,
             tactile_scale: TactileScale::Sensor,
+            tactile_gain: 1.0,
         }
     }
 }
@@ -650,28 +651,60 @@ fn batch_of(
     noisy_batch_of(set, cfg, idx, None)
 }
 
-/// [`batch_of`] with `N(0, σ²)` added to every joint-state input, drawn from `rng`;
-/// `σ = [arm joints, grippers]`.
+/// What a training batch's inputs are perturbed with (the labels stay the data's).
+#[derive(Debug, Clone, Copy)]
+struct Augment {
+    /// `N(0, σ²)` on every joint-state input, `σ = [arm joints, grippers]`.
+    state_noise: [f32; 2],
+    /// Tactile maps times a log-uniform gain in `[1/r, r]` (1: none).
+    tactile_gain: f32,
+}
+
+impl Augment {
+    fn of(opts: &TrainOptions) -> Self {
+        Augment {
+            state_noise: opts.state_noise,
+            tactile_gain: opts.tactile_gain,
+        }
+    }
+}
+
+/// [`batch_of`] with the inputs perturbed as `noise` says, drawn from its generator
+/// (state noise first, then the tactile gains, so a run without gains draws what it
+/// drew before they existed).
 fn noisy_batch_of(
     set: &TrainSet,
     cfg: &haptic_policy::ModelConfig,
     idx: &[(usize, usize)],
-    noise: Option<([f32; 2], &mut SeededRng)>,
+    noise: Option<(Augment, &mut SeededRng)>,
 ) -> Result<Batch, DatasetError> {
     let mut samples: Vec<Sample> = idx.iter().map(|&a| set.sample(cfg, a)).collect();
     let scores = match cfg.reward_condition {
         Some(_) => Some(set.reward_scores(idx)?),
         None => None,
     };
-    if let Some((sigma, rng)) = noise
-        && sigma.iter().any(|&s| s > 0.0)
-    {
-        for s in &mut samples {
-            let mut n = vec![0.0f32; s.obs.joint_state.len()];
-            rng.fill_normal(&mut n, 0.0, 1.0);
-            for (j, (q, e)) in s.obs.joint_state.iter_mut().zip(n).enumerate() {
-                let gripper = j % ARM_DOF == ARM_DOF - 1;
-                *q += e * sigma[usize::from(gripper)];
+    if let Some((aug, rng)) = noise {
+        let sigma = aug.state_noise;
+        if sigma.iter().any(|&s| s > 0.0) {
+            for s in &mut samples {
+                let mut n = vec![0.0f32; s.obs.joint_state.len()];
+                rng.fill_normal(&mut n, 0.0, 1.0);
+                for (j, (q, e)) in s.obs.joint_state.iter_mut().zip(n).enumerate() {
+                    let gripper = j % ARM_DOF == ARM_DOF - 1;
+                    *q += e * sigma[usize::from(gripper)];
+                }
+            }
+        }
+        if aug.tactile_gain > 1.0 {
+            let ln_r = aug.tactile_gain.ln();
+            for s in &mut samples {
+                let Some(maps) = s.obs.tactile.as_mut() else {
+                    continue;
+                };
+                let g = (ln_r * (2.0 * rng.uniform() as f32 - 1.0)).exp();
+                for v in maps.iter_mut().flatten().flatten() {
+                    *v *= g;
+                }
             }
         }
     }
@@ -700,6 +733,12 @@ fn check_options(opts: &TrainOptions) -> Result<(), DatasetError> {
     {
         return Err(DatasetError::Invalid(format!(
             "state noise {s} is not a standard deviation (a finite number >= 0, in degrees or gripper units)"
+        )));
+    }
+    if !(opts.tactile_gain >= 1.0 && opts.tactile_gain.is_finite()) {
+        return Err(DatasetError::Invalid(format!(
+            "tactile gain {}: the jitter's range [1/r, r] needs a finite r >= 1 (1: off)",
+            opts.tactile_gain
         )));
     }
     if opts.decay_steps == Some(0) {
@@ -821,7 +860,7 @@ pub fn train(
     while trainer.step() < opts.steps {
         let mut rng = step_rng(opts.seed, trainer.step());
         let idx = train_set.draw(&mut rng, opts.batch);
-        let b = noisy_batch_of(&set, &cfg, &idx, Some((opts.state_noise, &mut rng)))?;
+        let b = noisy_batch_of(&set, &cfg, &idx, Some((Augment::of(opts), &mut rng)))?;
         let stats = if teacher {
             trainer.rwfm_step(&b, &set.scores(&idx)?).map_err(perr)?.0
         } else {
@@ -1066,7 +1105,11 @@ pub fn distill(
             .into_iter()
             .map(|(p, _)| p)
             .collect();
-        let b = noisy_batch_of(&set, &scfg, &pick(&pos), Some((opts.state_noise, &mut rng)))?;
+        let aug = Augment {
+            tactile_gain: 1.0,
+            ..Augment::of(opts)
+        };
+        let b = noisy_batch_of(&set, &scfg, &pick(&pos), Some((aug, &mut rng)))?;
         let ta = targets
             .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
             .map_err(perr)?;

@@ -367,6 +367,45 @@ fn sync_and_async_loops_request_skip_and_merge_as_documented() {
     assert!(near(pan[8], 7.0) && near(pan[9], 7.0), "{pan:?}");
 }
 
+#[test]
+fn temporal_ensembling_averages_the_chunks_that_cover_each_tick() {
+    let dir = tmp("ensemble");
+    let jar = short_scenario(&dir, "jar", 0.99); // 30 ticks
+    let near = |a: f32, b: f32| (a - b).abs() < 1e-3;
+    let every5 = |m: f32| LoopConfig {
+        action_steps: Some(5),
+        ensemble: Some(m),
+        ..LoopConfig::default()
+    };
+    // chunk c (value 10 c, K = 10) is asked at tick 5 c and covers ticks 5c..5c+9
+    let (chunks, pan) = counter_run(&jar, every5(0.0));
+    assert_eq!(chunks, 6, "requests at ticks 0, 5, ..., 25");
+    assert!(near(pan[4], 0.0), "only chunk 0 covers tick 4: {pan:?}");
+    assert!(near(pan[5], 5.0), "chunks 0 and 1, a plain mean: {pan:?}");
+    assert!(near(pan[12], 15.0), "chunk 0 has expired; 1 and 2: {pan:?}");
+    // decay ln 3: the older chunk weighs 1, the newer 1/3
+    let (_, pan) = counter_run(&jar, every5(3f32.ln()));
+    assert!(near(pan[5], 2.5), "(1·0 + 10/3) / (4/3): {pan:?}");
+    assert!(near(pan[12], 12.5), "(1·10 + 20/3) / (4/3): {pan:?}");
+    // without overlapping chunks, with async or a bad decay: refused by name
+    let bad = [
+        LoopConfig {
+            ensemble: Some(0.0),
+            ..LoopConfig::default()
+        },
+        LoopConfig {
+            mode: Mode::Async,
+            ..every5(0.0)
+        },
+        every5(-1.0),
+        every5(f32::NAN),
+    ];
+    for cfg in bad {
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("--ensemble"), "{e}");
+    }
+}
+
 /// A tiny untrained flow-matching checkpoint (K = 4) knowing `tasks`.
 fn tiny_checkpoint(dir: &Path, tasks: &[&str]) -> PathBuf {
     let mut c = ModelConfig::so101(PolicyKind::Baseline, ObsMode::State);

@@ -316,24 +316,7 @@ impl NdArray {
 
     /// Float values (f32 or f64 arrays), checked finite; errors name `key`.
     pub fn to_f32(&self, key: &str) -> Result<Vec<f32>, ProtocolError> {
-        let v: Vec<f32> = match self.dtype {
-            DType::F32 => self
-                .data
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect(),
-            DType::F64 => self
-                .data
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(std::array::from_fn(|i| c[i])) as f32)
-                .collect(),
-            DType::U8 => {
-                return Err(ProtocolError::new(
-                    key,
-                    "dtype `|u1`, expected float32 (`<f4`) or float64 (`<f8`)",
-                ));
-            }
-        };
+        let v = self.floats(key)?;
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             return Err(ProtocolError::new(
                 key,
@@ -341,6 +324,27 @@ impl NdArray {
             ));
         }
         Ok(v)
+    }
+
+    /// Float values (f32 or f64 arrays) as f32, non-finite ones kept; errors name
+    /// `key`.
+    pub fn floats(&self, key: &str) -> Result<Vec<f32>, ProtocolError> {
+        match self.dtype {
+            DType::F32 => Ok(self
+                .data
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()),
+            DType::F64 => Ok(self
+                .data
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(std::array::from_fn(|i| c[i])) as f32)
+                .collect()),
+            DType::U8 => Err(ProtocolError::new(
+                key,
+                "dtype `|u1`, expected float32 (`<f4`) or float64 (`<f8`)",
+            )),
+        }
     }
 
     /// Checks the shape; errors name `key`.

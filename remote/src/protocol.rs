@@ -365,24 +365,7 @@ pub fn reply_chunk(
     let a = get(m, ACTIONS).ok_or_else(|| ProtocolError::new(ACTIONS, "missing from the reply"))?;
     let a = NdArray::from_value(a, ACTIONS)?;
     a.expect_shape(ACTIONS, &[chunk_len, action_dim])?;
-    let actions: Vec<f32> = match a.dtype {
-        DType::F32 => a
-            .data
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect(),
-        DType::F64 => a
-            .data
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(std::array::from_fn(|i| c[i])) as f32)
-            .collect(),
-        DType::U8 => {
-            return Err(ProtocolError::new(
-                ACTIONS,
-                "dtype `|u1`, expected float32 or float64",
-            ));
-        }
-    };
+    let actions = a.floats(ACTIONS)?;
     Ok(ActionChunk {
         chunk_len,
         action_dim,

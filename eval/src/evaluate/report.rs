@@ -59,9 +59,11 @@ pub fn markdown(r: &EvalReport) -> String {
         r.settings.seed + r.settings.trials as u64 - 1,
         l.mode,
         l.latency_ms,
-        match l.action_steps {
-            Some(n) => format!(", {n} steps executed per chunk"),
-            None => String::new(),
+        match (l.action_steps, l.ensemble) {
+            (Some(n), Some(m)) =>
+                format!(", a chunk every {n} steps, overlapping chunks ensembled (decay {m})"),
+            (Some(n), None) => format!(", {n} steps executed per chunk"),
+            _ => String::new(),
         }
     );
     let _ = writeln!(s, "## Per task\n");

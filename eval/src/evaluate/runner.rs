@@ -4,7 +4,13 @@
 //! **sync**: when the action queue is empty the robot sends an observation; the
 //! inference latency passes in simulated time (`⌈L · 30 / 1000⌉` control ticks) with
 //! the robot holding its last targets; then it executes the first `action_steps`
-//! steps of the chunk (all `K` by default) and asks again.
+//! steps of the chunk (all `K` by default) and asks again. With temporal ensembling
+//! (`ensemble = Some(m)`, ACT's: Zhao et al. 2023) every chunk received is kept while
+//! it covers coming ticks, and each executed action is the weighted mean of all the
+//! kept chunks' steps for that tick, weight `exp(−m·i)` with `i = 0` the oldest
+//! chunk (m = 0: a plain mean; m > 0 favours older chunks). Asking every few steps
+//! then lets the policy see the pads and the scene often while overlapping samples
+//! average out the sampler's noise instead of switching between its modes.
 //!
 //! **async** (LeRobot's asynchronous inference, the paper's "async" rows): when the
 //! queue has no more than `threshold · K` actions left (½ by default) and no
@@ -86,6 +92,9 @@ pub struct LoopConfig {
     pub threshold: f64,
     /// async: weight of the queued action where chunks overlap (LeRobot: 0.3).
     pub old_weight: f32,
+    /// sync: temporal ensembling's decay `m` (see the module documentation); needs
+    /// `action_steps` shorter than the chunk, so that chunks overlap.
+    pub ensemble: Option<f32>,
 }
 
 impl Default for LoopConfig {
@@ -96,6 +105,7 @@ impl Default for LoopConfig {
             action_steps: None,
             threshold: 0.5,
             old_weight: 0.3,
+            ensemble: None,
         }
     }
 }
@@ -117,6 +127,24 @@ impl LoopConfig {
                 "async threshold {}: must be in 0..1",
                 self.threshold
             )));
+        }
+        if let Some(m) = self.ensemble {
+            if !(m >= 0.0) || !m.is_finite() {
+                return Err(EvalError::Invalid(format!(
+                    "--ensemble {m}: the decay must be a finite number >= 0"
+                )));
+            }
+            if self.mode != Mode::Sync {
+                return Err(EvalError::Invalid(
+                    "--ensemble is for the sync loop (async merges its chunks its own way)".into(),
+                ));
+            }
+            if self.action_steps.is_none() {
+                return Err(EvalError::Invalid(
+                    "--ensemble needs --action-steps k shorter than the chunk, so that chunks overlap"
+                        .into(),
+                ));
+            }
         }
         if !(0.0..=1.0).contains(&self.old_weight) {
             return Err(EvalError::Invalid(format!(
@@ -370,6 +398,9 @@ struct Loop<'a> {
     chunk_len: usize,
     queue: VecDeque<[f32; BIMANUAL_DOF]>,
     pending: Option<Pending>,
+    /// Temporal ensembling: the chunks that still cover coming ticks, oldest first,
+    /// each with the tick its first step was executed at.
+    kept: VecDeque<(usize, Vec<[f32; BIMANUAL_DOF]>)>,
     /// Targets held when the queue is empty (LeRobot units).
     last: [f32; BIMANUAL_DOF],
     chunks: usize,
@@ -435,7 +466,16 @@ impl Loop<'_> {
         match cfg.mode {
             Mode::Sync => {
                 let n = cfg.action_steps.unwrap_or(p.actions.len());
-                self.queue = p.actions.into_iter().take(n).collect();
+                match cfg.ensemble {
+                    None => self.queue = p.actions.into_iter().take(n).collect(),
+                    Some(m) => {
+                        self.kept.push_back((tick, p.actions));
+                        self.kept.retain(|(t0, a)| t0 + a.len() > tick);
+                        self.queue = (tick..tick + n)
+                            .map(|due| ensembled(&self.kept, due, m))
+                            .collect();
+                    }
+                }
             }
             Mode::Async => {
                 let w = cfg.old_weight;
@@ -467,6 +507,29 @@ impl Loop<'_> {
             }
         }
     }
+}
+
+/// Temporal ensembling's action for tick `due`: the mean of the kept chunks' steps
+/// for it, weight `exp(−m·i)` for the `i`-th oldest chunk that covers it. The newest
+/// chunk starts at or before `due`, so at least one does.
+fn ensembled(
+    kept: &VecDeque<(usize, Vec<[f32; BIMANUAL_DOF]>)>,
+    due: usize,
+    m: f32,
+) -> [f32; BIMANUAL_DOF] {
+    let mut sum = [0f32; BIMANUAL_DOF];
+    let mut total = 0f32;
+    let covering = kept
+        .iter()
+        .filter_map(|(t0, a)| due.checked_sub(*t0).and_then(|i| a.get(i)));
+    for (i, a) in covering.enumerate() {
+        let w = (-m * i as f32).exp();
+        total += w;
+        for (s, v) in sum.iter_mut().zip(a) {
+            *s += w * v;
+        }
+    }
+    sum.map(|s| s / total)
 }
 
 /// Checks and clamps one action (LeRobot units) into servo targets; counts clamps.
@@ -544,6 +607,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
         chunk_len,
         queue: VecDeque::new(),
         pending: None,
+        kept: VecDeque::new(),
         last,
         chunks: 0,
         clamped: 0,

@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::RewardConfig;
-use super::contact::{SIDES, StepContact, episode_contacts, side_deltas};
+use super::contact::{SIDES, StepContact, TactileFrame, episode_contacts, side_deltas};
 use super::episode::EpisodeInput;
 use super::error::RewardResult;
 use super::stats::quantile;
@@ -210,14 +210,24 @@ pub const NO_HOLDING_LIMITS: [f64; 4] = [0.0, 1.0, 1.0, 1.0];
 /// The `scale_quantile` of raw taxel readings above `contact_taxel_n` (raw N), over both
 /// pads of every frame; [`NO_CONTACT_SCALE`] when there is none.
 pub fn normalisation_scale(episodes: &[EpisodeInput], cfg: &RewardConfig) -> RewardResult<f64> {
-    let readings: Vec<f64> = episodes
-        .iter()
-        .flat_map(|ep| ep.tactile.iter())
+    let frames = episodes.iter().flat_map(|ep| ep.tactile.iter());
+    Ok(in_contact_quantile(frames, cfg).unwrap_or(NO_CONTACT_SCALE))
+}
+
+/// The `scale_quantile` of the readings above `contact_taxel_n` (raw N) of every taxel
+/// of `frames`, both pads: the paper's dataset-level scale. `None` when no taxel
+/// touches. The teacher's `--tactile-scale dataset` divides by the same number.
+pub fn in_contact_quantile<'a>(
+    frames: impl IntoIterator<Item = &'a TactileFrame>,
+    cfg: &RewardConfig,
+) -> Option<f64> {
+    let readings: Vec<f64> = frames
+        .into_iter()
         .flat_map(|frame| frame.iter().flatten().flatten())
         .map(|&v| f64::from(v))
         .filter(|&v| v > cfg.contact_taxel_n)
         .collect();
-    Ok(quantile(&readings, cfg.scale_quantile).unwrap_or(NO_CONTACT_SCALE))
+    quantile(&readings, cfg.scale_quantile)
 }
 
 /// Quantile thresholds given the normalisation scale (raw N).
