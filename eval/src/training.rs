@@ -546,7 +546,10 @@ pub struct TrainOptions {
     /// drifts with temperature and wear by tens of percent, and a policy robust to it
     /// cannot read the overall load's magnitude as a command, only where and when the
     /// pads touch. Built against the measured feedback of session 12 (the teacher
-    /// squeezes harder the harder it feels, policy/README.md).
+    /// squeezes harder the harder it feels). Off by default: at paper scale, from the
+    /// same baseline, r = 3 and r = 1.5 removed the feedback but scored 79 and 75 of
+    /// 180 trials against 87 without, giving back the egg's slips that the load's
+    /// size had prevented (policy/README.md, session 13).
     pub tactile_gain: f32,
 }
 

@@ -93,7 +93,10 @@ pub struct LoopConfig {
     /// async: weight of the queued action where chunks overlap (LeRobot: 0.3).
     pub old_weight: f32,
     /// sync: temporal ensembling's decay `m` (see the module documentation); needs
-    /// `action_steps` shorter than the chunk, so that chunks overlap.
+    /// `action_steps` shorter than the chunk, so that chunks overlap. Off by default:
+    /// for the paper-scale baseline and teacher, chunks every 5-25 ticks ensembled
+    /// with m = 0 or 0.5 scored 20-26 and 18-24 of 60 against whole chunks' 25 and 30
+    /// (policy/README.md, session 13).
     pub ensemble: Option<f32>,
 }
 
