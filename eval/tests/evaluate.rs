@@ -387,6 +387,20 @@ fn temporal_ensembling_averages_the_chunks_that_cover_each_tick() {
     let (_, pan) = counter_run(&jar, every5(3f32.ln()));
     assert!(near(pan[5], 2.5), "(1·0 + 10/3) / (4/3): {pan:?}");
     assert!(near(pan[12], 12.5), "(1·10 + 20/3) / (4/3): {pan:?}");
+    // more steps than a chunk holds: the chunk's ten are executed, then the next
+    let (chunks, pan) = counter_run(
+        &jar,
+        LoopConfig {
+            action_steps: Some(25),
+            ensemble: Some(0.0),
+            ..LoopConfig::default()
+        },
+    );
+    assert_eq!(chunks, 3, "requests at ticks 0, 10, 20: {pan:?}");
+    assert!(
+        pan.iter().all(|v| v.is_finite()) && near(pan[10], 10.0),
+        "{pan:?}"
+    );
     // without overlapping chunks, with async or a bad decay: refused by name
     let bad = [
         LoopConfig {

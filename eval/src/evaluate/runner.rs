@@ -8,9 +8,8 @@
 //! (`ensemble = Some(m)`, ACT's: Zhao et al. 2023) every chunk received is kept while
 //! it covers coming ticks, and each executed action is the weighted mean of all the
 //! kept chunks' steps for that tick, weight `exp(−m·i)` with `i = 0` the oldest
-//! chunk (m = 0: a plain mean; m > 0 favours older chunks). Asking every few steps
-//! then lets the policy see the pads and the scene often while overlapping samples
-//! average out the sampler's noise instead of switching between its modes.
+//! chunk (m = 0: a plain mean; m > 0 favours older chunks). Steps past the chunk's
+//! end are never executed, as without ensembling.
 //!
 //! **async** (LeRobot's asynchronous inference, the paper's "async" rows): when the
 //! queue has no more than `threshold · K` actions left (½ by default) and no
@@ -468,7 +467,9 @@ impl Loop<'_> {
         let cfg = self.plan.loop_cfg;
         match cfg.mode {
             Mode::Sync => {
-                let n = cfg.action_steps.unwrap_or(p.actions.len());
+                // no more steps than the chunk holds: past its end no kept chunk covers
+                // a tick, and the ensemble's mean would be 0 / 0
+                let n = cfg.action_steps.unwrap_or(usize::MAX).min(p.actions.len());
                 match cfg.ensemble {
                     None => self.queue = p.actions.into_iter().take(n).collect(),
                     Some(m) => {
