@@ -50,6 +50,11 @@ pub struct LoopArgs {
     /// none, grippers or all.
     #[arg(long, default_value = "none")]
     pub relative: String,
+    /// Compand the grippers' absolute values (true or false): a map fitted to the
+    /// demonstrations that gives their hold values more of the model's [-1, 1] than
+    /// min-max does.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub compand_grippers: bool,
     /// Save the exponential moving average of the weights with this decay as the
     /// model (0: the optimizer's weights).
     #[arg(long, default_value_t = training::EMA_DECAY)]
@@ -129,6 +134,7 @@ fn options(a: &LoopArgs, resume: bool) -> Result<TrainOptions> {
         state_noise: [a.state_noise, a.gripper_noise],
         snapshot_every: a.snapshot_every,
         relative: training::RelativeActions::parse(&a.relative)?,
+        compand_grippers: a.compand_grippers,
         ema_decay: a.ema,
         gripper_loss_weight: a.gripper_weight,
         decay_steps: a.decay_steps,

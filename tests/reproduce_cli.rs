@@ -84,6 +84,7 @@ fn reproduce_tiny_writes_every_report() {
     reward_condition(&out);
     tactile_scale_and_weight_floor(&out);
     tactile_gain(&out);
+    compand_grippers(&out);
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -233,6 +234,47 @@ fn tactile_gain(out: &std::path::Path) {
         !o.status.success() && err.contains("tactile gain 0.5") && !err.contains("panicked"),
         "{err}"
     );
+}
+
+/// A new baseline compands its grippers by default: one map per gripper (values 5
+/// and 11) in the checkpoint's normalisation, and the model drives a trial;
+/// `--compand-grippers false` writes plain min-max.
+fn compand_grippers(out: &std::path::Path) {
+    let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
+    let train = |dir: &str, extra: &[&str]| -> serde_json::Value {
+        let o = bin()
+            .args([
+                "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
+            ])
+            .args(extra)
+            .arg("--dataset")
+            .arg(out.join("dataset"))
+            .arg("--out")
+            .arg(out.join(dir).join("b.safetensors"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join(dir).join("b.json")).unwrap())
+            .unwrap()
+    };
+    let meta = train("compand", &[]);
+    let maps = meta["model"]["norm"]["compand"].as_array().unwrap();
+    let index: Vec<u64> = maps.iter().map(|m| m["index"].as_u64().unwrap()).collect();
+    assert_eq!(index, [5, 11], "{meta}");
+    let knots = maps[1]["knots"].as_array().unwrap();
+    assert_eq!(knots.len(), haptic_policy::companding::KNOTS);
+    let plain = train("compand-off", &["--compand-grippers", "false"]);
+    assert!(plain["model"]["norm"].get("compand").is_none(), "{plain}");
+    let o = bin()
+        .args(["eval", "--scenario", "jar", "--trials", "1"])
+        .arg("--policy")
+        .arg(out.join("compand/b.safetensors"))
+        .arg("--out")
+        .arg(out.join("compand/eval"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("compand/eval/trials.csv").is_file());
 }
 
 /// On the tiny dataset: `train --snapshot-every` keeps the checkpoints along the way,

@@ -617,14 +617,14 @@ pub fn run_expert_perturbed(
         excursion: None,
     };
     let grasp = [obj.pos[0], obj.pos[1], exp.grasp_height_m];
-    // open to the object's width plus 8 mm a side
+    // open to the object's width plus the scenario's margin a side
     let half_width = match &obj.shape {
         Shape::Box { size } => 0.5 * size[0].min(size[1]),
         Shape::Cylinder { radius, .. } | Shape::Capsule { radius, .. } => *radius,
         Shape::Sphere { radius } => *radius,
         Shape::Ellipsoid { radii } => radii[0].max(radii[1]),
     };
-    run.grip = ((half_width + 0.008) / haptic_sim::robot::PINION_RADIUS).min(open);
+    run.grip = ((half_width + exp.open_margin_m) / haptic_sim::robot::PINION_RADIUS).min(open);
     let standoff = match exp.approach {
         Approach::Side => 0.07,
         Approach::Top => 0.04,

@@ -108,6 +108,14 @@ pub struct ExpertSpec {
     /// flat ones).
     #[serde(default)]
     pub approach: Approach,
+    /// How far past the object each finger opens before the approach (m; the
+    /// gripper's full opening caps it). Default 8 mm.
+    #[serde(default = "default_open_margin")]
+    pub open_margin_m: f64,
+}
+
+fn default_open_margin() -> f64 {
+    0.008
 }
 
 /// Settings of the rig's servos that LeRobot's set-up writes (not the hardware).
@@ -265,6 +273,12 @@ impl Scenario {
                 e.lift_m
             ));
         }
+        if !(e.open_margin_m >= 0.0 && e.open_margin_m <= 0.05) {
+            return Err(format!(
+                "key `expert.open_margin_m`: {} is out of range (allowed: 0..0.05)",
+                e.open_margin_m
+            ));
+        }
         if let Some(lid) = &self.task.lid {
             let cartons: Vec<&str> = self
                 .fixtures
@@ -340,6 +354,19 @@ mod tests {
             err.contains("expert.grip_force_n") && err.contains("58.8"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn open_margin_defaults_to_8_mm_and_a_negative_one_is_named() {
+        let s = Scenario::parse(MINIMAL, Path::new("m.toml")).unwrap();
+        assert_eq!(s.expert.open_margin_m, 0.008);
+        let err = Scenario::parse(
+            &MINIMAL.replace("lift_m = 0.05", "lift_m = 0.05\nopen_margin_m = -0.01"),
+            Path::new("t.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("expert.open_margin_m"), "{err}");
     }
 
     #[test]

@@ -370,10 +370,15 @@ impl TrainSet {
     /// frames (for the model's normalisation); for the action values `relative`
     /// picks, also the min and max of `a[t + h] − q[t]` over every chunk the
     /// sampler can draw (`h < K`, real steps only).
+    ///
+    /// With `compand`, each absolute gripper value also gets a companding map fitted
+    /// to its demonstrations' values (`haptic_policy::companding`, bandwidth
+    /// [`COMPAND_BANDWIDTH`]).
     pub fn fit_normalization(
         &self,
         cfg: &mut ModelConfig,
         relative: RelativeActions,
+        compand: bool,
     ) -> Result<(), DatasetError> {
         let err = |e: haptic_policy::PolicyError| DatasetError::Invalid(e.to_string());
         let st: Vec<&[f32]> = self
@@ -431,9 +436,32 @@ impl TrainSet {
             cfg.norm.delta_min = lo.to_vec();
             cfg.norm.delta_max = hi.to_vec();
         }
+        cfg.norm.compand.clear();
+        if compand {
+            for j in (0..12).filter(|&j| j % ARM_DOF == ARM_DOF - 1 && !mask[j]) {
+                let (lo, hi) = (cfg.norm.action_min[j], cfg.norm.action_max[j]);
+                let u: Vec<f32> = ac
+                    .iter()
+                    .map(|r| 2.0 * (r[j] - lo) / (hi - lo) - 1.0)
+                    .collect();
+                let c = haptic_policy::companding::Compander::fit(
+                    j,
+                    &u,
+                    2.0 * COMPAND_BANDWIDTH / (hi - lo),
+                )
+                .map_err(err)?;
+                cfg.norm.compand.push(c);
+            }
+        }
         Ok(())
     }
 }
+
+/// Smoothing of the grippers' companding maps (0..100 units, a Gaussian's std): a
+/// hold value's steep region spans about ±2σ = ±0.5 units, inside the waffles'
+/// 0.7-unit window between the demonstrations' hold and a crack (policy/README.md,
+/// session 10), so the fine resolution covers the window and little beyond it.
+pub const COMPAND_BANDWIDTH: f32 = 0.25;
 
 /// Which action values a new model predicts relative to the joint state (`a − q`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -515,6 +543,9 @@ pub struct TrainOptions {
     /// Which action values a new model predicts relative to the state (a resumed
     /// run, a teacher or a student keeps its checkpoint's choice).
     pub relative: RelativeActions,
+    /// A new model compands its absolute gripper values (`haptic_policy::companding`;
+    /// a teacher or a student keeps its checkpoint's choice).
+    pub compand_grippers: bool,
     /// Decay of the weights' moving average that checkpoints save as the model
     /// (0 = none); see `haptic_policy::TrainConfig::ema_decay`.
     pub ema_decay: f64,
@@ -628,6 +659,7 @@ impl Default for TrainOptions {
             state_noise: STATE_NOISE,
             snapshot_every: 0,
             relative: RelativeActions::None,
+            compand_grippers: true,
             ema_decay: EMA_DECAY,
             gripper_loss_weight: 1.0,
             rwfm_alpha: None,
@@ -829,7 +861,7 @@ pub fn train(
                 stride: opts.stride,
             },
         )?;
-        probe.fit_normalization(&mut cfg, opts.relative)?;
+        probe.fit_normalization(&mut cfg, opts.relative, opts.compand_grippers)?;
         let params = ParamStore::new(opts.seed);
         let model = FlowModel::new(&cfg, params.var_builder(&Device::Cpu)).map_err(perr)?;
         Trainer::new(model, params, train_config(opts)).map_err(perr)?

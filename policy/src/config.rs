@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::companding::Compander;
 use crate::error::{PolicyError, Result};
 use crate::observation::{ARM_DOF, ARMS, CHUNK_LEN, ENV_STATE_DIM, TACTILE_ARM, arm_dof_mask};
 
@@ -88,6 +89,10 @@ pub struct Normalization {
     /// Largest `a − q` per action value (> `delta_min`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub delta_max: Vec<f32>,
+    /// Companding maps of absolute action values, applied after their min-max map
+    /// (see [`crate::companding`]); empty = plain min-max for every value.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub compand: Vec<Compander>,
 }
 
 impl Normalization {
@@ -133,6 +138,7 @@ impl Normalization {
             relative: vec![],
             delta_min: vec![],
             delta_max: vec![],
+            compand: vec![],
         }
     }
 
@@ -149,6 +155,7 @@ impl Normalization {
             relative: vec![],
             delta_min: vec![],
             delta_max: vec![],
+            compand: vec![],
         }
     }
 }
@@ -627,6 +634,18 @@ impl ModelConfig {
                 }
             }
             check_ranges(&n.delta_min, &n.delta_max, "delta")?;
+        }
+        for (i, c) in n.compand.iter().enumerate() {
+            c.validate(self.action_dim)?;
+            if n.is_relative(c.index) || n.compand[..i].iter().any(|p| p.index == c.index) {
+                return Err(PolicyError::bad_config(
+                    "model.norm.compand",
+                    format!(
+                        "action value {} is relative or companded twice: only absolute values, once each",
+                        c.index
+                    ),
+                ));
+            }
         }
         if !(n.tactile_scale_n > 0.0) || !n.tactile_scale_n.is_finite() {
             return Err(PolicyError::bad_config(

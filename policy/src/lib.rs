@@ -25,6 +25,7 @@
 pub mod batch;
 pub mod bench;
 pub mod checkpoint;
+pub mod companding;
 pub mod config;
 pub mod distill;
 pub mod error;

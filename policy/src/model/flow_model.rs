@@ -9,6 +9,7 @@ use super::state_proj::StateProjection;
 use super::tactile_encoder::DualTactileEncoder;
 use super::velocity_net::{PreparedContext, VelocityNet};
 use crate::batch::{Batch, ObsTensors};
+use crate::companding::Compander;
 use crate::config::{ModelConfig, ObsMode};
 use crate::error::{PolicyError, Result};
 use crate::observation::InputSpec;
@@ -196,13 +197,32 @@ impl FlowModel {
             Some(q) => a.broadcast_sub(&q)?,
             None => a.clone(),
         };
-        Ok(self.action_norm.normalize(&a)?)
+        self.compand(&self.action_norm.normalize(&a)?, Compander::forward)
+    }
+
+    /// Applies `f` to each companded action value of `x` (`[.., action_dim]`, the
+    /// min-max space ↔ the model's); `x` itself when no value is companded.
+    fn compand(&self, x: &Tensor, f: fn(&Compander, f32) -> f32) -> Result<Tensor> {
+        let maps = &self.cfg.norm.compand;
+        if maps.is_empty() {
+            return Ok(x.clone());
+        }
+        let dims = x.dims().to_vec();
+        let mut v: Vec<f32> = x.flatten_all()?.to_vec1()?;
+        for row in v.chunks_mut(self.cfg.action_dim) {
+            for c in maps {
+                row[c.index] = f(c, row[c.index]);
+            }
+        }
+        Ok(Tensor::from_vec(v, dims, x.device())?)
     }
 
     /// The model's chunks `[B, K, action_dim]` → raw units (degrees, gripper 0..100),
     /// relative values added back to the state `[B, state_dim]`.
     pub fn denormalize_actions(&self, a: &Tensor, state: &Tensor) -> Result<Tensor> {
-        let a = self.action_norm.denormalize(a)?;
+        let a = self
+            .action_norm
+            .denormalize(&self.compand(a, Compander::inverse)?)?;
         Ok(match self.relative_offset(state)? {
             Some(q) => a.broadcast_add(&q)?,
             None => a,

@@ -1,4 +1,4 @@
-//! Training and sampling recipe: relative (delta) actions, the weights' moving average, the sampler's noise scale.
+//! Training and sampling recipe: relative (delta) actions, companded grippers, the weights' moving average, the sampler's noise scale.
 
 use candle_core::{Device, Tensor};
 use haptic_policy::checkpoint::{LIVE_FILE, WEIGHTS_FILE, read_meta};
@@ -238,4 +238,69 @@ fn the_gripper_weight_scales_only_the_grippers_terms() {
     };
     let msg = Trainer::new(m, p, tc).unwrap_err().to_string();
     assert!(msg.contains("gripper_loss_weight"), "{msg}");
+}
+
+fn values(t: &Tensor) -> Vec<f32> {
+    t.flatten_all().unwrap().to_vec1().unwrap()
+}
+
+/// `tiny_cfg` with the right gripper (value 11, 0..100) companded around a hold at 60.
+fn companded_cfg() -> ModelConfig {
+    let mut cfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let n = &mut cfg.norm;
+    n.action_min = vec![0.0; 12];
+    n.action_max = vec![100.0; 12];
+    // a ramp over the whole range and, as often, the hold: u = 0.2 is 60 units
+    let mut u: Vec<f32> = (0..1000).map(|i| -1.0 + 2.0 * i as f32 / 999.0).collect();
+    u.extend(std::iter::repeat_n(0.2, 1000));
+    n.compand = vec![haptic_policy::companding::Compander::fit(11, &u, 0.005).unwrap()];
+    cfg
+}
+
+#[test]
+fn a_companded_gripper_widens_its_hold_and_comes_back_exactly() {
+    let cfg = companded_cfg();
+    let (model, _params) = FlowModel::init(&cfg, 1).unwrap();
+    let dev = Device::Cpu;
+    let q = Tensor::zeros((1, 12), candle_core::DType::F32, &dev).unwrap();
+    let norm = |g: f32| -> Vec<f32> {
+        let a = Tensor::from_vec(vec![g; 12], (1, 1, 12), &dev).unwrap();
+        values(&model.normalize_actions(&a, &q).unwrap())
+    };
+    // one unit either side of the hold: min-max for value 0 (0.02 of [-1, 1]), many
+    // times that for the companded gripper
+    let (below, above) = (norm(59.0), norm(61.0));
+    assert!((above[0] - below[0] - 0.04).abs() < 1e-5);
+    assert!(
+        above[11] - below[11] > 0.2,
+        "the hold's two units span {}",
+        above[11] - below[11]
+    );
+    // far from the hold the map is no more than twice as coarse as min-max
+    let (lo, hi) = (norm(10.0), norm(20.0));
+    assert!(hi[11] - lo[11] >= 0.2 * 0.5 * 0.99, "{}", hi[11] - lo[11]);
+    for g in [0.0f32, 12.5, 59.7, 60.0, 60.3, 88.0, 100.0] {
+        let a = Tensor::from_vec(vec![g; 12], (1, 1, 12), &dev).unwrap();
+        let back = values(
+            &model
+                .denormalize_actions(&model.normalize_actions(&a, &q).unwrap(), &q)
+                .unwrap(),
+        );
+        assert!((back[11] - g).abs() < 2e-3, "{g} came back {}", back[11]);
+    }
+}
+
+#[test]
+fn companding_a_relative_value_or_one_twice_is_refused() {
+    let mut cfg = companded_cfg();
+    cfg.norm.relative = (0..12).map(|j| j == 11).collect();
+    cfg.norm.delta_min = vec![-30.0; 12];
+    cfg.norm.delta_max = vec![10.0; 12];
+    let msg = FlowModel::init(&cfg, 0).unwrap_err().to_string();
+    assert!(msg.contains("model.norm.compand"), "{msg}");
+    let mut cfg = companded_cfg();
+    let again = cfg.norm.compand[0].clone();
+    cfg.norm.compand.push(again);
+    let msg = FlowModel::init(&cfg, 0).unwrap_err().to_string();
+    assert!(msg.contains("model.norm.compand"), "{msg}");
 }
