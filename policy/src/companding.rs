@@ -133,10 +133,15 @@ impl Compander {
     pub fn forward(&self, u: f32) -> f32 {
         let k = &self.knots;
         let u = u.clamp(-1.0, 1.0);
-        let i = k.partition_point(|&x| x <= u).clamp(1, k.len() - 1);
-        let (u0, u1) = (k[i - 1], k[i]);
-        let f = ((u - u0) / (u1 - u0)).clamp(0.0, 1.0);
-        -1.0 + 2.0 * ((i - 1) as f32 + f) / (k.len() - 1) as f32
+        let i = self.segment(u);
+        let f = ((u - k[i]) / (k[i + 1] - k[i])).clamp(0.0, 1.0);
+        -1.0 + 2.0 * (i as f32 + f) / (k.len() - 1) as f32
+    }
+
+    /// The knot interval `[knots[i], knots[i + 1]]` that holds `u` (clamped to the ends).
+    fn segment(&self, u: f32) -> usize {
+        let k = &self.knots;
+        k.partition_point(|&x| x <= u).clamp(1, k.len() - 1) - 1
     }
 
     /// Model value `y` → min-max value `u` (both in `[-1, 1]`; clamped).
@@ -152,9 +157,8 @@ impl Compander {
     /// is there.
     pub fn gain(&self, u: f32) -> f32 {
         let k = &self.knots;
-        let u = u.clamp(-1.0, 1.0);
-        let i = k.partition_point(|&x| x <= u).clamp(1, k.len() - 1);
-        2.0 / (k.len() - 1) as f32 / (k[i] - k[i - 1])
+        let i = self.segment(u.clamp(-1.0, 1.0));
+        2.0 / (k.len() - 1) as f32 / (k[i + 1] - k[i])
     }
 }
 
