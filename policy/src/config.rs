@@ -51,8 +51,9 @@ pub struct TaskConfig {
 
 /// Normalisation of the model's inputs and outputs. State and object pose are
 /// standardised, `(x - mean) / std`; actions are mapped per dimension from
-/// `[action_min, action_max]` onto `[-1, 1]` (LeRobot's min-max mode), and sampled
-/// chunks are clamped to `[-1, 1]` there, so a policy can never command a value
+/// `[action_min, action_max]` onto `[-1, 1]` (LeRobot's min-max mode; the values in
+/// `compand` then through their monotone map of `[-1, 1]`), and sampled chunks are
+/// clamped to `[-1, 1]` there, so a policy can never command a value
 /// outside the range its demonstrations covered. Actions come back in the original
 /// units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

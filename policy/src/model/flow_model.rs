@@ -191,7 +191,8 @@ impl FlowModel {
 
     /// Action chunks `[B, K, action_dim]` in raw units → the model's space, given the
     /// joint state `[B, state_dim]` they start from: relative values become `a − q`,
-    /// then each value's range maps onto `[-1, 1]`.
+    /// then each value's range maps onto `[-1, 1]`, and companded values go through
+    /// their map (`crate::companding`).
     pub fn normalize_actions(&self, a: &Tensor, state: &Tensor) -> Result<Tensor> {
         let a = match self.relative_offset(state)? {
             Some(q) => a.broadcast_sub(&q)?,
