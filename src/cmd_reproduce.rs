@@ -12,6 +12,7 @@ use haptic_eval::dataset::{Dataset, generate, rewards};
 use haptic_eval::evaluate::{self, EvalConfig, EvalReport, PolicySpec};
 use haptic_eval::reward::RewardConfig;
 use haptic_eval::training::{self, TrainOptions};
+use haptic_policy::distill::AlphaD;
 use haptic_policy::{ObsMode, PolicyKind};
 
 use crate::cmd_train::{bar, bar_of, on_step};
@@ -240,7 +241,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         &path("teacher"),
         &datasets,
         &path("student"),
-        0.5,
+        AlphaD::DEFAULT,
         &TrainOptions {
             resume: false,
             stride: sc.distill_stride,

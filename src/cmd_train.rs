@@ -8,6 +8,7 @@ use clap::Args;
 use haptic_eval::dataset::Dataset;
 use haptic_eval::evaluate::curve;
 use haptic_eval::training::{self, TrainOptions};
+use haptic_policy::distill::{self, AlphaD};
 use haptic_policy::{ObsMode, PolicyKind, StepStats};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -115,9 +116,16 @@ pub struct DistillArgs {
     /// The SA-RWFM teacher checkpoint.
     #[arg(long)]
     pub teacher: PathBuf,
-    /// Stage 3 blend: targets (1 − α_d)·demo + α_d·teacher.
-    #[arg(long, default_value_t = 0.5)]
+    /// Stage 3 blend of the arm joints' values: targets (1 − α_d)·demo + α_d·teacher
+    /// (the paper's 0.5).
+    #[arg(long, default_value_t = distill::ALPHA_D)]
     pub alpha_d: f64,
+    /// The grippers' own α_d. Default 0, the demonstrations' grip: the teacher's
+    /// follows its touch, which the student does not see (blending it too, as the
+    /// paper does with `--alpha-d-grippers 0.5`, cost 23 of 180 paired trials,
+    /// policy/README.md session 15).
+    #[arg(long, default_value_t = distill::ALPHA_D_GRIPPERS)]
+    pub alpha_d_grippers: f64,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -252,8 +260,17 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
 }
 
 pub fn run_distill(a: &DistillArgs) -> Result<()> {
-    if !(0.0..=1.0).contains(&a.alpha_d) {
-        bail!("--alpha-d {}: must be in 0..1", a.alpha_d);
+    let alpha_d = AlphaD {
+        arm: a.alpha_d,
+        gripper: a.alpha_d_grippers,
+    };
+    for (flag, v) in [
+        ("--alpha-d", alpha_d.arm),
+        ("--alpha-d-grippers", alpha_d.gripper),
+    ] {
+        if !(0.0..=1.0).contains(&v) {
+            bail!("{flag} {v}: must be in 0..1");
+        }
     }
     let datasets = open_all(&a.common.dataset)?;
     let pb = bar(a.common.steps)?;
@@ -262,7 +279,7 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         &a.teacher,
         &datasets,
         &a.common.out,
-        a.alpha_d,
+        alpha_d,
         &options(&a.common, false)?,
         training::DistillProgress {
             // `suspend` clears a drawn bar for the line and still prints when the bar

@@ -505,7 +505,7 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use haptic_policy::checkpoint::{CheckpointPaths, load_model};
 use haptic_policy::distill::{
-    TeacherTargets, student_from_teacher, teacher_from_baseline, teacher_targets,
+    AlphaD, TeacherTargets, student_from_teacher, teacher_from_baseline, teacher_targets,
 };
 use haptic_policy::{
     Batch, FlowModel, LossCsv, ParamStore, PolicyKind, StepStats, TrainConfig, Trainer,
@@ -1007,7 +1007,7 @@ pub fn distill(
     teacher_path: &Path,
     datasets: &[Dataset],
     out: &Path,
-    alpha_d: f64,
+    alpha_d: AlphaD,
     opts: &TrainOptions,
     progress: DistillProgress,
 ) -> Result<(Trainer, DistillReport), DatasetError> {

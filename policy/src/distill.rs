@@ -5,7 +5,8 @@
 //!   cached on disk with [`TeacherTargets::save`] / [`TeacherTargets::load`].
 //! * Stage 2 — [`student_from_teacher`]: every teacher tensor but the tactile
 //!   encoder copied; `W_S = W_T[:, :arm_dof]`, `b_S = b_T`.
-//! * Stage 3 — [`blend_targets`] with [`ALPHA_D`] = 0.5 for training and
+//! * Stage 3 — [`blend_targets`] with [`ALPHA_D`] = 0.5 for training (or one
+//!   coefficient for the arm joints and one for the grippers, [`AlphaD`]) and
 //!   [`ALPHA_D_VALIDATION`] = 0 for validation; [`crate::Trainer::distill_step`].
 
 use std::collections::{BTreeMap, HashMap};
@@ -17,6 +18,7 @@ use crate::batch::ObsTensors;
 use crate::config::{PolicyKind, RewardCondition};
 use crate::error::{PolicyError, Result};
 use crate::model::{FlowModel, REWARD_PREFIX, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use crate::observation::ARM_DOF;
 use crate::params::ParamStore;
 use crate::rng::SeededRng;
 
@@ -25,17 +27,95 @@ pub const ALPHA_D: f64 = 0.5;
 /// `α_d` for validation: the demonstrations alone, comparable with non-distilled
 /// baselines.
 pub const ALPHA_D_VALIDATION: f64 = 0.0;
+/// `α_d` of the grippers' values by default: the demonstrations' grip. Measured at
+/// paper scale (policy/README.md, session 15; 180 paired trials on three seed
+/// sets): the student blended as the paper blends, 0.5 for every value, scored 70;
+/// blending only the grippers 60; the arm at 0.5 and the grippers at 0, 93 (its egg
+/// slips 18 against 40). The teacher's grip follows its touch, which the student
+/// cannot observe, so the blended grip is one it cannot learn from its own inputs.
+pub const ALPHA_D_GRIPPERS: f64 = 0.0;
+
+/// Stage 3's blending coefficient, one for the arm joints' values and one for the
+/// grippers' (action values arm by arm, [`ARM_DOF`] each, the gripper last). The
+/// paper's `α_d` is one number for both ([`AlphaD::uniform`], what an `f64`
+/// converts to); the teacher's touch acts on the grip, so blending only the
+/// grippers keeps its force modulation and the demonstrations' arm path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlphaD {
+    pub arm: f64,
+    pub gripper: f64,
+}
+
+impl AlphaD {
+    /// What `distill` and `reproduce` use: [`ALPHA_D`] for the arm joints,
+    /// [`ALPHA_D_GRIPPERS`] for the grippers.
+    pub const DEFAULT: Self = Self {
+        arm: ALPHA_D,
+        gripper: ALPHA_D_GRIPPERS,
+    };
+
+    /// The same coefficient for every action value (the paper's Eq. `blended_target`).
+    pub const fn uniform(alpha_d: f64) -> Self {
+        Self {
+            arm: alpha_d,
+            gripper: alpha_d,
+        }
+    }
+
+    /// Both coefficients in `[0, 1]`, naming the one that is not.
+    pub fn validate(&self) -> Result<()> {
+        for (name, a) in [("alpha_d", self.arm), ("alpha_d (grippers)", self.gripper)] {
+            if !(0.0..=1.0).contains(&a) {
+                return Err(PolicyError::bad_input(
+                    name,
+                    format!("{a} is outside [0, 1]"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The coefficient of each of `action_dim` values.
+    pub fn per_value(&self, action_dim: usize) -> Vec<f32> {
+        (0..action_dim)
+            .map(|j| {
+                if j % ARM_DOF == ARM_DOF - 1 {
+                    self.gripper as f32
+                } else {
+                    self.arm as f32
+                }
+            })
+            .collect()
+    }
+}
+
+impl From<f64> for AlphaD {
+    fn from(alpha_d: f64) -> Self {
+        Self::uniform(alpha_d)
+    }
+}
+
+impl std::fmt::Display for AlphaD {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.arm == self.gripper {
+            write!(f, "{}", self.arm)
+        } else {
+            write!(f, "{} (arm joints), {} (grippers)", self.arm, self.gripper)
+        }
+    }
+}
 
 /// The blended target `ã = (1 − α_d)·a^GT + α_d·â^T` (the paper's Eq.
-/// `blended_target`), `[B, K, A]` in raw units (blending commutes with the
-/// normalisation, an affine map).
-pub fn blend_targets(demo: &Tensor, teacher: &Tensor, alpha_d: f64) -> Result<Tensor> {
-    if !(0.0..=1.0).contains(&alpha_d) {
-        return Err(PolicyError::bad_input(
-            "alpha_d",
-            format!("{alpha_d} is outside [0, 1]"),
-        ));
-    }
+/// `blended_target`, with `α_d` per value: see [`AlphaD`]), `[B, K, A]` in raw
+/// units (blending commutes with the normalisation, an affine map per value, and
+/// with companding, which the model applies to the blend).
+pub fn blend_targets(
+    demo: &Tensor,
+    teacher: &Tensor,
+    alpha_d: impl Into<AlphaD>,
+) -> Result<Tensor> {
+    let alpha_d = alpha_d.into();
+    alpha_d.validate()?;
     if demo.dims() != teacher.dims() {
         return Err(PolicyError::bad_input(
             "teacher_actions",
@@ -46,10 +126,14 @@ pub fn blend_targets(demo: &Tensor, teacher: &Tensor, alpha_d: f64) -> Result<Te
             ),
         ));
     }
-    if alpha_d == 0.0 {
+    if alpha_d == AlphaD::uniform(0.0) {
         return Ok(demo.clone());
     }
-    Ok(((demo * (1.0 - alpha_d))? + (teacher * alpha_d)?)?)
+    let a = demo.dim(demo.rank() - 1)?;
+    let w = alpha_d.per_value(a);
+    let keep: Vec<f32> = w.iter().map(|w| 1.0 - w).collect();
+    let per_value = |v: Vec<f32>| Tensor::from_vec(v, a, demo.device())?.to_dtype(demo.dtype());
+    Ok((demo.broadcast_mul(&per_value(keep)?)? + teacher.broadcast_mul(&per_value(w)?)?)?)
 }
 
 /// Stage 1: teacher chunks `[B, K, A]` (raw units) for a batch of observations,

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::batch::Batch;
 use crate::checkpoint::{self, CheckpointPaths, TrainState};
-use crate::distill::blend_targets;
+use crate::distill::{AlphaD, blend_targets};
 use crate::error::{PolicyError, Result};
 use crate::flow_matching::{TimeSampling, draw_flow, masked_per_sample_loss};
 use crate::model::FlowModel;
@@ -319,12 +319,13 @@ impl Trainer {
     }
 
     /// One distillation step (Stage 3) on blended targets
-    /// `(1 − α_d)·a^GT + α_d·â^T`; `teacher_actions` `[B, K, A]` raw units.
+    /// `(1 − α_d)·a^GT + α_d·â^T` (`α_d` per value, see [`AlphaD`]); `teacher_actions`
+    /// `[B, K, A]` raw units.
     pub fn distill_step(
         &mut self,
         batch: &Batch,
         teacher_actions: &Tensor,
-        alpha_d: f64,
+        alpha_d: impl Into<AlphaD>,
     ) -> Result<StepStats> {
         let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
         self.train_step(&batch.with_actions(blended)?, None)

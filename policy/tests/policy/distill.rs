@@ -233,6 +233,44 @@ fn stage3_blends_half_and_half_and_validates_on_demonstrations() {
     assert!(s.loss_fm.is_finite());
 }
 
+#[test]
+fn a_grippers_only_blend_keeps_the_demonstrated_arm_and_halves_the_grip() {
+    // one step of a bimanual chunk: arm joints 0..4 and 6..10, grippers 5 and 11
+    let demo: Vec<f32> = (0..12).map(|j| j as f32).collect();
+    let teacher: Vec<f32> = (0..12).map(|j| 100.0 + j as f32).collect();
+    let d = Tensor::from_vec(demo.clone(), (1, 1, 12), &Device::Cpu).unwrap();
+    let t = Tensor::from_vec(teacher.clone(), (1, 1, 12), &Device::Cpu).unwrap();
+    let alpha = AlphaD {
+        arm: 0.0,
+        gripper: 0.5,
+    };
+    let b = blend_targets(&d, &t, alpha)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    for j in 0..12 {
+        let want = if j == 5 || j == 11 {
+            0.5 * (demo[j] + teacher[j])
+        } else {
+            demo[j]
+        };
+        assert_eq!(b[j], want, "value {j}");
+    }
+    // the paper's single coefficient (an f64 converts to it) is Eq.
+    // `blended_target` bit for bit
+    let u = blend_targets(&d, &t, ALPHA_D).unwrap();
+    let f = ((&d * (1.0 - ALPHA_D)).unwrap() + (&t * ALPHA_D).unwrap()).unwrap();
+    assert_eq!(u.to_vec3::<f32>().unwrap(), f.to_vec3::<f32>().unwrap());
+    let bad = AlphaD {
+        arm: 0.5,
+        gripper: -0.1,
+    };
+    let e = blend_targets(&d, &t, bad).unwrap_err().to_string();
+    assert!(e.contains("grippers") && e.contains("-0.1"), "{e}");
+}
+
 /// A fresh folder in the system's temporary directory, removed on drop.
 pub struct TempDir(std::path::PathBuf);
 
