@@ -42,7 +42,9 @@ pub const ALPHA_D_GRIPPERS: f64 = 0.0;
 /// grippers keeps its force modulation and the demonstrations' arm path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlphaD {
+    /// The coefficient of every arm joint's value.
     pub arm: f64,
+    /// The coefficient of the grippers' values.
     pub gripper: f64,
 }
 
