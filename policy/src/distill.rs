@@ -38,8 +38,9 @@ pub const ALPHA_D_GRIPPERS: f64 = 0.0;
 /// Stage 3's blending coefficient, one for the arm joints' values and one for the
 /// grippers' (action values arm by arm, [`ARM_DOF`] each, the gripper last). The
 /// paper's `α_d` is one number for both ([`AlphaD::uniform`], what an `f64`
-/// converts to); the teacher's touch acts on the grip, so blending only the
-/// grippers keeps its force modulation and the demonstrations' arm path.
+/// converts to); [`AlphaD::DEFAULT`] blends the arm and keeps the demonstrations'
+/// grip, since the teacher's grip follows a touch the student cannot observe
+/// (see [`ALPHA_D_GRIPPERS`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlphaD {
     /// The coefficient of every arm joint's value.
