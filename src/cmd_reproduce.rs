@@ -242,9 +242,11 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         &datasets,
         &path("student"),
         AlphaD::DEFAULT,
+        None,
         &TrainOptions {
             resume: false,
             stride: sc.distill_stride,
+            lr: training::DISTILL_LR,
             ..opts.clone()
         },
         training::DistillProgress {

@@ -29,8 +29,11 @@ pub struct LoopArgs {
     pub batch: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, default_value_t = 1e-3)]
-    pub lr: f64,
+    /// Peak learning rate (warmed up over 5% of the steps, then a cosine to a
+    /// tenth). Default 1e-3 for `train`; for `distill` the teacher's floor, 1e-4
+    /// (`DISTILL_LR`, policy/README.md session 16).
+    #[arg(long)]
+    pub lr: Option<f64>,
     /// Use every N-th frame as a sample.
     #[arg(long, default_value_t = 1)]
     pub stride: usize,
@@ -126,16 +129,22 @@ pub struct DistillArgs {
     /// policy/README.md session 15).
     #[arg(long, default_value_t = distill::ALPHA_D_GRIPPERS)]
     pub alpha_d_grippers: f64,
+    /// Stage 2 from this baseline checkpoint (the one the teacher was fine-tuned
+    /// from) instead of the teacher: the student then learns the teacher only
+    /// through Stage 3's targets.
+    #[arg(long)]
+    pub init_baseline: Option<PathBuf>,
     #[command(flatten)]
     pub common: LoopArgs,
 }
 
-fn options(a: &LoopArgs, resume: bool) -> Result<TrainOptions> {
+/// `default_lr`: the command's learning rate when `--lr` is not given.
+fn options(a: &LoopArgs, resume: bool, default_lr: f64) -> Result<TrainOptions> {
     Ok(TrainOptions {
         steps: a.steps,
         batch: a.batch,
         seed: a.seed,
-        lr: a.lr,
+        lr: a.lr.unwrap_or(default_lr),
         stride: a.stride,
         save_every: a.save_every,
         resume,
@@ -241,7 +250,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--tactile-scale {e}"))?,
             tactile_gain: a.tactile_gain,
-            ..options(&a.common, a.resume)?
+            ..options(&a.common, a.resume, TrainOptions::default().lr)?
         },
         &mut on_step(&pb),
     )
@@ -280,7 +289,8 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         &datasets,
         &a.common.out,
         alpha_d,
-        &options(&a.common, false)?,
+        a.init_baseline.as_deref(),
+        &options(&a.common, false, training::DISTILL_LR)?,
         training::DistillProgress {
             // `suspend` clears a drawn bar for the line and still prints when the bar
             // is hidden (stderr not a terminal), where `println` would drop it

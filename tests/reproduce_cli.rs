@@ -85,6 +85,7 @@ fn reproduce_tiny_writes_every_report() {
     tactile_scale_and_weight_floor(&out);
     tactile_gain(&out);
     compand_grippers(&out);
+    student_from_the_baseline(&out);
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -400,4 +401,53 @@ fn train_snapshots_noise_and_curves(out: &std::path::Path) {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("line 2"), "{err}");
+}
+
+/// `distill` trains at the teacher's floor learning rate unless `--lr` says
+/// otherwise; `--init-baseline` starts the student from the baseline, and a model
+/// that is not the teacher's baseline is refused by name before Stage 1 runs.
+fn student_from_the_baseline(out: &std::path::Path) {
+    let distill = |init: &str, extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+            .args(["distill", "--steps", "2", "--batch", "4", "--stride", "8"])
+            .args(extra)
+            .arg("--teacher")
+            .arg(out.join("models/teacher.safetensors"))
+            .arg("--init-baseline")
+            .arg(out.join(init))
+            .arg("--dataset")
+            .arg(out.join("dataset"))
+            .arg("--out")
+            .arg(out.join("fb/s.safetensors"))
+            .output()
+            .unwrap()
+    };
+    let o = distill("models/teacher.safetensors", &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("teacher.safetensors") && err.contains("baseline"),
+        "{err}"
+    );
+    assert!(!err.contains("stage 1"), "refused before Stage 1: {err}");
+    let o = distill("models/baseline.safetensors", &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("initialised from the baseline"), "{err}");
+    let lr = |f: &str| -> f64 {
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(f)).unwrap()).unwrap();
+        j["train"]["config"]["optimizer"]["lr"].as_f64().unwrap()
+    };
+    assert_eq!(lr("fb/s.json"), haptic_eval::training::DISTILL_LR);
+    assert_eq!(lr("models/student.json"), haptic_eval::training::DISTILL_LR);
+    assert_eq!(lr("models/baseline.json"), 1e-3);
+    let o = distill("models/baseline.safetensors", &["--lr", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("learning rate 0"),
+        "{err}"
+    );
+    let o = distill("models/baseline.safetensors", &["--lr", "3e-4"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(lr("fb/s.json"), 3e-4);
 }

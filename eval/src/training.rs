@@ -505,7 +505,8 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use haptic_policy::checkpoint::{CheckpointPaths, load_model};
 use haptic_policy::distill::{
-    AlphaD, TeacherTargets, student_from_teacher, teacher_from_baseline, teacher_targets,
+    AlphaD, TeacherTargets, student_from_baseline, student_from_teacher, teacher_from_baseline,
+    teacher_targets,
 };
 use haptic_policy::{
     Batch, FlowModel, LossCsv, ParamStore, PolicyKind, StepStats, TrainConfig, Trainer,
@@ -645,6 +646,15 @@ pub const STATE_NOISE: [f32; 2] = [2.0, 2.0];
 /// the 2000-step snapshot scores 0 either way (policy/README.md).
 pub const EMA_DECAY: f64 = 0.999;
 
+/// Stage 3's learning rate by default: the teacher's floor (its 1e-3 decayed to a
+/// tenth), so the student goes on from the teacher's weights at the rate they were
+/// last trained at. Measured at paper scale (policy/README.md, session 16; the same
+/// teacher and Stage 1 targets, 2000 steps, 180 paired trials on three seed sets):
+/// at 1e-3 the student scored 93 and moved away from the teacher on held-out
+/// episodes (chunk MSE 5.2 → 10.1 deg²), at 1e-4 109 (MSE 5.2 → 6.0) with a lower
+/// validation loss against the demonstrations (0.0132 against 0.0161).
+pub const DISTILL_LR: f64 = 1e-4;
+
 impl Default for TrainOptions {
     fn default() -> Self {
         TrainOptions {
@@ -780,6 +790,12 @@ fn check_options(opts: &TrainOptions) -> Result<(), DatasetError> {
         return Err(DatasetError::Invalid(
             "decay steps 0: the learning-rate schedule needs at least one step".into(),
         ));
+    }
+    if !(opts.lr > 0.0 && opts.lr.is_finite()) {
+        return Err(DatasetError::Invalid(format!(
+            "learning rate {}: must be a finite number > 0",
+            opts.lr
+        )));
     }
     Ok(())
 }
@@ -1002,12 +1018,16 @@ pub struct DistillProgress<'a> {
 }
 
 /// Tactile distillation (§III-B): Stage 1 teacher targets for every sample (cached
-/// beside `out`), Stage 2 student initialisation, Stage 3 blended-target training.
+/// beside `out`), Stage 2 student initialisation (from the teacher as the paper
+/// does, or with `init_baseline` from that baseline checkpoint's weights), Stage 3
+/// blended-target training.
+#[allow(clippy::too_many_arguments)]
 pub fn distill(
     teacher_path: &Path,
     datasets: &[Dataset],
     out: &Path,
     alpha_d: AlphaD,
+    init_baseline: Option<&Path>,
     opts: &TrainOptions,
     progress: DistillProgress,
 ) -> Result<(Trainer, DistillReport), DatasetError> {
@@ -1026,6 +1046,16 @@ pub fn distill(
         )));
     }
     let cfg = tm.config().clone();
+    // a baseline that does not fit the teacher is refused before Stage 1's minutes
+    let from_baseline = match init_baseline {
+        None => None,
+        Some(path) => {
+            let (bm, bp, _) = load_model(path).map_err(perr)?;
+            let student = student_from_baseline(&bm, &bp, &tm)
+                .map_err(|e| DatasetError::Invalid(format!("{}: {e}", path.display())))?;
+            Some((path, student))
+        }
+    };
     let set = read_train_set(
         datasets,
         &cfg,
@@ -1069,8 +1099,19 @@ pub fn distill(
         }
     };
     // Stage 2: the student from the teacher
-    on_stage("stage 2: student initialised from the teacher");
-    let (sm, sp, init) = student_from_teacher(&tm, &tp).map_err(perr)?;
+    let (sm, sp, init) = match from_baseline {
+        None => {
+            on_stage("stage 2: student initialised from the teacher");
+            student_from_teacher(&tm, &tp).map_err(perr)?
+        }
+        Some((path, student)) => {
+            on_stage(&format!(
+                "stage 2: student initialised from the baseline {}",
+                path.display()
+            ));
+            student
+        }
+    };
     let scfg = sm.config().clone();
     let mut trainer = Trainer::new(sm, sp, train_config(opts)).map_err(perr)?;
     // validation: every 5th episode's samples, by position in the sample list

@@ -4,7 +4,8 @@
 //! * Stage 1 — [`teacher_targets`]: teacher action chunks for training samples,
 //!   cached on disk with [`TeacherTargets::save`] / [`TeacherTargets::load`].
 //! * Stage 2 — [`student_from_teacher`]: every teacher tensor but the tactile
-//!   encoder copied; `W_S = W_T[:, :arm_dof]`, `b_S = b_T`.
+//!   encoder copied; `W_S = W_T[:, :arm_dof]`, `b_S = b_T` (or
+//!   [`student_from_baseline`]: the baseline's weights).
 //! * Stage 3 — [`blend_targets`] with [`ALPHA_D`] = 0.5 for training (or one
 //!   coefficient for the arm joints and one for the grippers, [`AlphaD`]) and
 //!   [`ALPHA_D_VALIDATION`] = 0 for validation; [`crate::Trainer::distill_step`].
@@ -348,6 +349,66 @@ pub fn student_from_teacher(
         .filter(|n| n.starts_with(TACTILE_PREFIX))
         .collect();
     params.assign(&map, Path::new("<teacher>"))?;
+    Ok((student, params, report))
+}
+
+/// Stage 2 from the baseline instead of the teacher: every baseline tensor copied,
+/// under the teacher's configuration with the student's kind (the same
+/// normalisation, chunk and widths, which the teacher inherited from the baseline;
+/// anything else is refused, naming the differing part). The student then learns
+/// the teacher only through Stage 3's targets, starting from weights that never
+/// leaned on touch.
+pub fn student_from_baseline(
+    baseline: &FlowModel,
+    baseline_params: &ParamStore,
+    teacher: &FlowModel,
+) -> Result<(FlowModel, ParamStore, InitReport)> {
+    let bcfg = baseline.config();
+    let tcfg = teacher.config();
+    if bcfg.kind != PolicyKind::Baseline {
+        return Err(PolicyError::bad_input(
+            "baseline",
+            format!(
+                "a {:?} model; the student's init needs a baseline",
+                bcfg.kind
+            ),
+        ));
+    }
+    if tcfg.reward_condition.is_some() {
+        return Err(PolicyError::bad_input(
+            "teacher",
+            "a reward-conditioned teacher's student needs the reward map, which a baseline lacks; init it from the teacher",
+        ));
+    }
+    let mut scfg = tcfg.clone();
+    scfg.kind = PolicyKind::Student;
+    // the teacher's tactile scale is the only part of its normalisation a student
+    // does not use
+    let mut expected = bcfg.clone();
+    expected.kind = PolicyKind::Student;
+    expected.norm.tactile_scale_n = scfg.norm.tactile_scale_n;
+    if expected.norm != scfg.norm {
+        return Err(PolicyError::bad_input(
+            "baseline",
+            "its normalisation differs from the teacher's: not the baseline this teacher was fine-tuned from",
+        ));
+    }
+    if expected != scfg {
+        return Err(PolicyError::bad_input(
+            "baseline",
+            "its model configuration differs from the teacher's: not the baseline this teacher was fine-tuned from",
+        ));
+    }
+    let params = ParamStore::new(baseline_params.seed());
+    let student = FlowModel::new(&scfg, params.var_builder(baseline.device()))?;
+    let reference = baseline_params.snapshot()?;
+    let map: HashMap<String, Tensor> = reference.into_iter().collect();
+    params.assign(&map, Path::new("<baseline>"))?;
+    let report = InitReport {
+        copied: params.names(),
+        sliced: vec![],
+        skipped: vec![],
+    };
     Ok((student, params, report))
 }
 

@@ -377,3 +377,47 @@ fn a_reward_conditioned_teacher_starts_as_the_baseline_and_passes_the_map_on() {
     let err = bad.validate().unwrap_err().to_string();
     assert!(err.contains("reward_condition.target[0]"), "{err}");
 }
+
+#[test]
+fn a_student_from_the_baseline_acts_as_the_baseline_and_a_foreign_baseline_is_refused() {
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
+    randomize_output_layer(&bparams, 5, 0.05);
+    let (teacher, _, _) = teacher_from_baseline(&baseline, &bparams, 2, None, None).unwrap();
+    let (student, sparams, report) = student_from_baseline(&baseline, &bparams, &teacher).unwrap();
+    assert_eq!(student.config().kind, PolicyKind::Student);
+    assert!(!student.inputs().tactile);
+    assert_eq!(report.copied.len(), bparams.names().len());
+    for name in bparams.names() {
+        assert_eq!(
+            param_bits(&sparams, &name),
+            param_bits(&bparams, &name),
+            "{name}"
+        );
+    }
+    let batch = random_batch(student.config(), 4, 8);
+    let noise = Tensor::from_vec(
+        SeededRng::new(3).normal_vec(4 * bcfg.chunk_values()),
+        (4, bcfg.chunk_values()),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let a_s = student.sample(&batch.obs, &noise, 10).unwrap();
+    let a_b = baseline.sample(&batch.obs, &noise, 10).unwrap();
+    assert_eq!(max_abs_diff(&a_s, &a_b), 0.0, "the student is the baseline");
+
+    // a baseline with another normalisation is not the teacher's: refused, by name
+    let mut other = bcfg.clone();
+    other.norm.action_max[0] += 10.0;
+    let (ob, op) = FlowModel::init(&other, 1).unwrap();
+    let err = student_from_baseline(&ob, &op, &teacher)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("normalisation"), "{err}");
+    // nor is a teacher passed where the baseline goes
+    let (t2, tp2, _) = teacher_from_baseline(&baseline, &bparams, 3, None, None).unwrap();
+    let err = student_from_baseline(&t2, &tp2, &teacher)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("baseline"), "{err}");
+}
