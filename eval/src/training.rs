@@ -3,7 +3,9 @@
 //! chunk, padded past the episode's end), and the reward tables become SA-RWFM's
 //! per-sample scores. Nothing here knows the simulator.
 
-use haptic_policy::observation::{ARM_DOF, CameraFrame, ENV_STATE_DIM, Observation, TactileMaps};
+use haptic_policy::observation::{
+    CameraFrame, ENV_STATE_DIM, Observation, TactileMaps, is_gripper,
+};
 use haptic_policy::{
     ModelConfig, ObsMode, RewardCondition, RewardScores, RwfmConfig, Sample, SeededRng,
 };
@@ -438,7 +440,7 @@ impl TrainSet {
         }
         cfg.norm.compand.clear();
         if compand {
-            for j in (0..12).filter(|&j| j % ARM_DOF == ARM_DOF - 1 && !mask[j]) {
+            for j in (0..12).filter(|&j| is_gripper(j) && !mask[j]) {
                 let (lo, hi) = (cfg.norm.action_min[j], cfg.norm.action_max[j]);
                 let u: Vec<f32> = ac
                     .iter()
@@ -492,7 +494,7 @@ impl RelativeActions {
     pub fn mask(self) -> [bool; 12] {
         std::array::from_fn(|j| match self {
             Self::None => false,
-            Self::Grippers => j % ARM_DOF == ARM_DOF - 1,
+            Self::Grippers => is_gripper(j),
             Self::All => true,
         })
     }
@@ -735,7 +737,7 @@ fn noisy_batch_of(
                 let mut n = vec![0.0f32; s.obs.joint_state.len()];
                 rng.fill_normal(&mut n, 0.0, 1.0);
                 for (j, (q, e)) in s.obs.joint_state.iter_mut().zip(n).enumerate() {
-                    let gripper = j % ARM_DOF == ARM_DOF - 1;
+                    let gripper = is_gripper(j);
                     *q += e * sigma[usize::from(gripper)];
                 }
             }
@@ -1227,6 +1229,7 @@ pub fn distill(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use haptic_policy::observation::ARM_DOF;
 
     #[test]
     fn options_reach_the_trainer_config() {

@@ -4,7 +4,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::companding::Compander;
 use crate::error::{PolicyError, Result};
-use crate::observation::{ARM_DOF, ARMS, CHUNK_LEN, ENV_STATE_DIM, TACTILE_ARM, arm_dof_mask};
+use crate::observation::{
+    ARM_DOF, ARMS, CHUNK_LEN, ENV_STATE_DIM, TACTILE_ARM, arm_dof_mask, is_gripper,
+};
 
 /// Which of the paper's three models a network is. Baseline and student share one
 /// architecture (no tactile input); the teacher adds the dual tactile encoder and
@@ -118,7 +120,7 @@ impl Normalization {
         let joint = |n: usize| -> (Vec<f32>, Vec<f32>) {
             (0..n)
                 .map(|j| {
-                    if j % ARM_DOF == ARM_DOF - 1 {
+                    if is_gripper(j) {
                         (50.0, 50.0)
                     } else {
                         (0.0, 90.0)

@@ -19,7 +19,7 @@ use crate::batch::ObsTensors;
 use crate::config::{PolicyKind, RewardCondition};
 use crate::error::{PolicyError, Result};
 use crate::model::{FlowModel, REWARD_PREFIX, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
-use crate::observation::ARM_DOF;
+use crate::observation::is_gripper;
 use crate::params::ParamStore;
 use crate::rng::SeededRng;
 
@@ -37,7 +37,7 @@ pub const ALPHA_D_VALIDATION: f64 = 0.0;
 pub const ALPHA_D_GRIPPERS: f64 = 0.0;
 
 /// Stage 3's blending coefficient, one for the arm joints' values and one for the
-/// grippers' (action values arm by arm, [`ARM_DOF`] each, the gripper last). The
+/// grippers' (action values arm by arm, [`ARM_DOF`](crate::observation::ARM_DOF) each, the gripper last). The
 /// paper's `α_d` is one number for both ([`AlphaD::uniform`], what an `f64`
 /// converts to); [`AlphaD::DEFAULT`] blends the arm and keeps the demonstrations'
 /// grip, since the teacher's grip follows a touch the student cannot observe
@@ -83,7 +83,7 @@ impl AlphaD {
     pub fn per_value(&self, action_dim: usize) -> Vec<f32> {
         (0..action_dim)
             .map(|j| {
-                if j % ARM_DOF == ARM_DOF - 1 {
+                if is_gripper(j) {
                     self.gripper as f32
                 } else {
                     self.arm as f32

@@ -9,6 +9,12 @@
 
 /// Joints per SO-101 arm (5 revolute joints and the gripper).
 pub const ARM_DOF: usize = 6;
+
+/// Whether joint value `j` (of the 12, arm by arm) is a gripper's: the last of each
+/// arm's [`ARM_DOF`].
+pub const fn is_gripper(j: usize) -> bool {
+    j % ARM_DOF == ARM_DOF - 1
+}
 /// Arms in the bimanual set-up (left then right).
 pub const ARMS: usize = 2;
 /// Joint values of the bimanual set-up: state and action dimension.
