@@ -109,6 +109,11 @@ pub struct TrainArgs {
     /// the grip.
     #[arg(long, default_value_t = 1.0)]
     pub tactile_gain: f32,
+    /// Teacher: the learning rate of what it takes from the baseline, as a fraction
+    /// of --lr; its tactile encoder and W_T's tactile columns, new, learn at --lr
+    /// (1: one rate for all, as the paper).
+    #[arg(long, default_value_t = 1.0)]
+    pub anchored_lr_scale: f64,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -215,6 +220,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
             ("--reward-condition", a.reward_condition != "off"),
             ("--tactile-scale", a.tactile_scale != "sensor"),
             ("--tactile-gain", a.tactile_gain != 1.0),
+            ("--anchored-lr-scale", a.anchored_lr_scale != 1.0),
             ("--baseline", a.baseline.is_some()),
         ];
         if let Some((flag, _)) = teacher_only.iter().find(|(_, set)| *set) {
@@ -250,6 +256,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
                 .parse()
                 .map_err(|e: String| anyhow::anyhow!("--tactile-scale {e}"))?,
             tactile_gain: a.tactile_gain,
+            anchored_lr_scale: a.anchored_lr_scale,
             ..options(&a.common, a.resume, TrainOptions::default().lr)?
         },
         &mut on_step(&pb),

@@ -84,6 +84,7 @@ fn reproduce_tiny_writes_every_report() {
     reward_condition(&out);
     tactile_scale_and_weight_floor(&out);
     tactile_gain(&out);
+    anchored_lr_scale(&out);
     compand_grippers(&out);
     student_from_the_baseline(&out);
     std::fs::remove_dir_all(&out).ok();
@@ -237,6 +238,58 @@ fn tactile_gain(out: &std::path::Path) {
     );
 }
 
+/// `train --kind teacher --anchored-lr-scale S` keeps the fraction in the checkpoint
+/// and moves the second step's loss (the first step's gradient is the same, its step
+/// on the baseline's weights a tenth); 0 is refused by name, and a baseline refuses
+/// the option.
+fn anchored_lr_scale(out: &std::path::Path) {
+    let o = train_teacher(out, "al", &["--batch", "32", "--anchored-lr-scale", "0.1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("al/t.json")).unwrap()).unwrap();
+    assert_eq!(
+        t["train"]["config"]["anchored_lr_scale"].as_f64(),
+        Some(0.1),
+        "{t}"
+    );
+    let second = |dir: &str| -> String {
+        let csv = std::fs::read_to_string(out.join(dir).join("t.loss.csv")).unwrap();
+        csv.lines()
+            .nth(2)
+            .unwrap()
+            .split(',')
+            .nth(1)
+            .unwrap()
+            .to_string()
+    };
+    assert_ne!(
+        second("al"),
+        second("tg-plain"),
+        "the fraction reaches the step"
+    );
+    let o = train_teacher(out, "al-bad", &["--anchored-lr-scale", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("anchored learning-rate scale 0"),
+        "{err}"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+        .args([
+            "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
+        ])
+        .args(["--anchored-lr-scale", "0.5", "--dataset"])
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join("al/b.safetensors"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--anchored-lr-scale is a teacher's option"),
+        "{err}"
+    );
+}
+
 /// A new baseline compands its grippers by default: one map per gripper (values 5
 /// and 11) in the checkpoint's normalisation, and the model drives a trial;
 /// `--compand-grippers false` writes plain min-max.
@@ -311,11 +364,11 @@ fn train_snapshots_noise_and_curves(out: &std::path::Path) {
         );
     }
     // the default recipe: the weights' average is the model, the optimizer's own
-    // weights sit beside it, and new models sample at noise scale 0.25
+    // weights sit beside it, and new models sample at noise scale 0.1
     assert!(out.join("snap/b.live.safetensors").is_file());
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("snap/b.json")).unwrap()).unwrap();
-    assert_eq!(meta["model"]["noise_scale"].as_f64(), Some(0.25));
+    assert_eq!(meta["model"]["noise_scale"].as_f64(), Some(0.1));
     assert_eq!(meta["train"]["config"]["ema_decay"].as_f64(), Some(0.999));
     let eval = |scale: &str| {
         bin()

@@ -585,6 +585,11 @@ pub struct TrainOptions {
     /// 180 trials against 87 without, giving back the egg's slips that the load's
     /// size had prevented (policy/README.md, session 13).
     pub tactile_gain: f32,
+    /// Teacher: the learning rate of the parameters copied from the baseline, as a
+    /// fraction of `lr`; the tactile encoder and `W_T`'s tactile columns, which the
+    /// baseline does not have, keep `lr` (1 = one rate for all, the paper's). See
+    /// `haptic_policy::TrainConfig::anchored_lr_scale`.
+    pub anchored_lr_scale: f64,
 }
 
 /// The divisor of a new teacher's tactile maps.
@@ -680,6 +685,7 @@ impl Default for TrainOptions {
             decay_steps: None,
             tactile_scale: TactileScale::Sensor,
             tactile_gain: 1.0,
+            anchored_lr_scale: 1.0,
         }
     }
 }
@@ -786,6 +792,12 @@ fn check_options(opts: &TrainOptions) -> Result<(), DatasetError> {
         return Err(DatasetError::Invalid(format!(
             "tactile gain {}: the jitter's range [1/r, r] needs a finite r >= 1 (1: off)",
             opts.tactile_gain
+        )));
+    }
+    if !(opts.anchored_lr_scale > 0.0 && opts.anchored_lr_scale.is_finite()) {
+        return Err(DatasetError::Invalid(format!(
+            "anchored learning-rate scale {}: must be a finite number > 0 (1: one rate for all)",
+            opts.anchored_lr_scale
         )));
     }
     if opts.decay_steps == Some(0) {
@@ -973,6 +985,7 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
         seed: opts.seed,
         ema_decay: opts.ema_decay,
         gripper_loss_weight: opts.gripper_loss_weight,
+        anchored_lr_scale: opts.anchored_lr_scale,
         ..TrainConfig::default()
     };
     let horizon = opts.decay_steps.unwrap_or(opts.steps);

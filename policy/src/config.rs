@@ -259,16 +259,16 @@ pub fn check_noise_scale(s: f32, key: &str) -> Result<()> {
 
 /// The sampling noise scale of new models, see [`ModelConfig::noise_scale`].
 ///
-/// Chosen on validation seeds, never the reported ones (policy/README.md): closed-loop
-/// successes at scales 0 / 0.25 / 0.5 / 1 for the paper-scale baseline (seeds
-/// 2000-2019, 60 trials) 23 / 18 / 16 / 8, its SA-RWFM teacher 13 / 15 / 13 / 8, and
-/// two ten-demo jar baselines (5000 and 6000 steps, unseen seeds 100-129, 30 trials)
-/// 27 / 25 / 22 / 9 and 11 / 16 / 17 / 11. Summed, 0 and 0.25 tie (74) and both
-/// double 1 (36); 0.25 has the better worst case and keeps sampling stochastic. Why:
-/// the tasks tolerate about one gripper unit (≈4 N of grip), while the spread of
-/// chunks sampled at scale 1 from these briefly trained models is several units, so
-/// samples nearer the mode fail less.
-pub const NOISE_SCALE: f32 = 0.25;
+/// Chosen on validation seeds, never the reported ones (policy/README.md). Session 17,
+/// `reproduce --scale paper`'s baseline, teacher and student (seeds 2000-2019, 60
+/// trials each): at 0 / 0.1 / 0.25 successes 35 + 41 + 38 = 114, 35 + 42 + 38 = 115 and
+/// 37 + 37 + 36 = 110 (0.5: baseline 26, teacher 25), so 0.1; on the test seeds
+/// 1000-1019 and the reproduce seeds it gave 121 and 116 against 0.25's 118 and 113.
+/// Before (session 8, briefer models) 0 and 0.25 tied and 0.25 was kept for its worst
+/// case. Why low: the tasks tolerate about one gripper unit (≈4 N of grip), while
+/// chunks sampled at scale 1 spread over several units, so samples nearer the mode
+/// fail less; 0.1 keeps sampling stochastic.
+pub const NOISE_SCALE: f32 = 0.1;
 
 /// The flow-matching policy's architecture and input conventions.
 ///

@@ -75,6 +75,9 @@ struct Slot {
     var: Var,
     m: Tensor,
     v: Tensor,
+    /// Element-wise factor on this variable's step (`None`: 1), see
+    /// [`AdamW::set_lr_scale`].
+    lr_scale: Option<Tensor>,
 }
 
 /// AdamW over every variable of a [`ParamStore`].
@@ -103,7 +106,13 @@ impl AdamW {
             .map(|(name, var)| {
                 let m = var.as_tensor().zeros_like()?;
                 let v = var.as_tensor().zeros_like()?;
-                Ok(Slot { name, var, m, v })
+                Ok(Slot {
+                    name,
+                    var,
+                    m,
+                    v,
+                    lr_scale: None,
+                })
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
@@ -116,6 +125,37 @@ impl AdamW {
     /// Updates done so far.
     pub fn step_count(&self) -> u64 {
         self.step
+    }
+
+    /// Scales the step of variable `name` element by element by `scale` (its shape;
+    /// `None`: back to 1), so parts of one model can learn at different rates. The
+    /// factor multiplies the whole decoupled update, weight decay included, and is not
+    /// part of the saved state: whoever sets it sets it again on resuming.
+    pub fn set_lr_scale(&mut self, name: &str, scale: Option<Tensor>) -> Result<()> {
+        let slot = self
+            .slots
+            .iter_mut()
+            .find(|s| s.name == name)
+            .ok_or_else(|| {
+                PolicyError::bad_input(
+                    format!("lr_scale.{name}"),
+                    "the optimizer has no variable of that name",
+                )
+            })?;
+        if let Some(t) = &scale
+            && t.dims() != slot.var.dims()
+        {
+            return Err(PolicyError::bad_input(
+                format!("lr_scale.{name}"),
+                format!(
+                    "factor shape {:?} is not the variable's {:?}",
+                    t.dims(),
+                    slot.var.dims()
+                ),
+            ));
+        }
+        slot.lr_scale = scale;
+        Ok(())
     }
 
     /// Sets the step count (resuming without saved moments).
@@ -165,12 +205,14 @@ impl AdamW {
             let v_hat = (&s.v / bc2)?;
             let update = (m_hat / (v_hat.sqrt()? + self.cfg.eps)?)?;
             let theta = s.var.as_tensor();
-            let decayed = if self.cfg.weight_decay > 0.0 {
-                (theta * (1.0 - lr * self.cfg.weight_decay))?
-            } else {
-                theta.clone()
-            };
-            s.var.set(&(decayed - (update * lr)?)?)?;
+            let mut delta = (update * lr)?;
+            if self.cfg.weight_decay > 0.0 {
+                delta = (delta + (theta * (lr * self.cfg.weight_decay))?)?;
+            }
+            if let Some(f) = &s.lr_scale {
+                delta = (delta * f)?;
+            }
+            s.var.set(&(theta - delta)?)?;
         }
         Ok(UpdateInfo { lr, grad_norm })
     }

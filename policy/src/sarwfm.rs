@@ -371,6 +371,14 @@ impl Anchor {
         self.entries.iter().map(|e| e.name.as_str()).collect()
     }
 
+    /// Each anchored tensor's name, its shape and the shape of its leading block that
+    /// θ0 covers (the same, except for `W_T`, whose tactile columns θ0 lacks).
+    pub fn blocks(&self) -> impl Iterator<Item = (&str, &[usize], &[usize])> {
+        self.entries
+            .iter()
+            .map(|e| (e.name.as_str(), e.var.dims(), e.theta0.dims()))
+    }
+
     /// `L_anchor` as a scalar tensor (differentiable in the parameters).
     pub fn loss(&self) -> Result<Tensor> {
         let mut total: Option<Tensor> = None;

@@ -24,7 +24,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use candle_core::Tensor;
+use candle_core::{DType, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::batch::Batch;
@@ -64,6 +64,13 @@ pub struct TrainConfig {
     /// regression is the same; the weight only moves the network's capacity.
     #[serde(default = "unit_weight")]
     pub gripper_loss_weight: f64,
+    /// Learning rate of the anchored parameters (the ones copied from θ0) as a
+    /// fraction of the optimizer's, the parameters θ0 does not have (the tactile
+    /// encoder, `W_T`'s tactile columns) keeping the full rate (1 = one rate for all,
+    /// the paper's). A teacher fine-tuned from a trained baseline has a fresh tactile
+    /// path that needs a from-scratch rate beside a trunk that is already trained.
+    #[serde(default = "unit_weight")]
+    pub anchored_lr_scale: f64,
 }
 
 fn unit_weight() -> f64 {
@@ -79,6 +86,7 @@ impl Default for TrainConfig {
             time_sampling: TimeSampling::default(),
             ema_decay: 0.0,
             gripper_loss_weight: 1.0,
+            anchored_lr_scale: 1.0,
         }
     }
 }
@@ -133,6 +141,12 @@ impl Trainer {
                 format!("{} is not a positive number", cfg.gripper_loss_weight),
             ));
         }
+        if !(cfg.anchored_lr_scale.is_finite() && cfg.anchored_lr_scale > 0.0) {
+            return Err(PolicyError::bad_config(
+                "train.anchored_lr_scale",
+                format!("{} is not a positive number", cfg.anchored_lr_scale),
+            ));
+        }
         if !(0.0..1.0).contains(&cfg.ema_decay) {
             return Err(PolicyError::bad_config(
                 "train.ema_decay",
@@ -179,11 +193,32 @@ impl Trainer {
 
     /// Sets (or clears) the anchor reference θ0: name → tensor, e.g. the baseline's
     /// weights (see [`Anchor`]).
+    /// With `anchored_lr_scale` ≠ 1 the anchored blocks learn at that fraction of the
+    /// rate from then on.
     pub fn set_anchor(&mut self, reference: Option<BTreeMap<String, Tensor>>) -> Result<()> {
+        if let Some((old, _)) = &self.anchor {
+            for (name, _, _) in old.blocks() {
+                self.opt.set_lr_scale(name, None)?;
+            }
+        }
         self.anchor = match reference {
             Some(r) => Some((Anchor::new(&self.params, &r)?, r)),
             None => None,
         };
+        let s = self.cfg.anchored_lr_scale;
+        if let (Some((anchor, _)), true) = (&self.anchor, s != 1.0) {
+            let device = self.model.device().clone();
+            for (name, dims, block) in anchor.blocks() {
+                // 1 everywhere, s on the block θ0 covers
+                let mut f = (Tensor::ones(block, DType::F32, &device)? * (s - 1.0))?;
+                for (d, (&n, &b)) in dims.iter().zip(block).enumerate() {
+                    if n > b {
+                        f = f.pad_with_zeros(d, 0, n - b)?;
+                    }
+                }
+                self.opt.set_lr_scale(name, Some((f + 1.0)?))?;
+            }
+        }
         Ok(())
     }
 

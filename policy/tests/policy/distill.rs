@@ -421,3 +421,97 @@ fn a_student_from_the_baseline_acts_as_the_baseline_and_a_foreign_baseline_is_re
         .to_string();
     assert!(err.contains("baseline"), "{err}");
 }
+
+/// `anchored_lr_scale`: what a teacher takes from its baseline steps at that fraction
+/// of the rate, what is new to it (`W_T`'s tactile columns) at the full rate; the
+/// fraction holds across a resume, and a fraction of 0 is refused by name.
+#[test]
+fn anchored_parameters_step_at_their_fraction_of_the_rate_and_the_tactile_columns_at_the_full_one()
+{
+    let bcfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (baseline, bparams) = FlowModel::init(&bcfg, 1).unwrap();
+    randomize_output_layer(&bparams, 5, 0.05);
+    let scores = RewardScores {
+        chunk: vec![0.0, -1.0, -3.0, 0.0, -0.5, -2.0],
+        episode: vec![2.0, 1.0, -4.0, 3.0, 2.0, -1.0],
+        group: vec![0, 1, 2, 0, 1, 2],
+    };
+    let trainer = |scale: f64| {
+        let (t, tp, theta0) = teacher_from_baseline(&baseline, &bparams, 2, None, None).unwrap();
+        let cfg = TrainConfig {
+            anchored_lr_scale: scale,
+            ..TrainConfig::default()
+        };
+        let mut tr = Trainer::new(t, tp, cfg).unwrap();
+        tr.set_anchor(Some(theta0)).unwrap();
+        tr
+    };
+    let fresh = trainer(1.0);
+    let batch = random_batch(fresh.model().config(), 6, 4);
+    let anchored: Vec<String> = fresh
+        .anchor()
+        .unwrap()
+        .names()
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    let before = flat(fresh.params());
+    let moved = |t: &Trainer| -> Vec<(String, Vec<f32>)> {
+        flat(t.params())
+            .into_iter()
+            .zip(&before)
+            .map(|((n, a), (_, b))| (n, a.iter().zip(b).map(|(x, y)| x - y).collect()))
+            .collect()
+    };
+    let mut t1 = trainer(1.0);
+    t1.rwfm_step(&batch, &scores).unwrap();
+    let mut tq = trainer(0.25);
+    tq.rwfm_step(&batch, &scores).unwrap();
+    let cols = fresh
+        .params()
+        .var(STATE_PROJ_WEIGHT)
+        .unwrap()
+        .dims()
+        .to_vec()[1];
+    let (mut anchored_moved, mut tactile_moved) = (0.0f32, 0.0f32);
+    for ((name, d1), (_, dq)) in moved(&t1).iter().zip(&moved(&tq)) {
+        // (index, is it in the block the baseline covers)
+        let in_block = |i: usize| name != STATE_PROJ_WEIGHT || i % cols < bcfg.arm_dof;
+        if !anchored.contains(name) {
+            assert_eq!(d1, dq, "{name} is new to the teacher: the full rate");
+            continue;
+        }
+        for (i, (a, q)) in d1.iter().zip(dq).enumerate() {
+            if in_block(i) {
+                assert!(
+                    (q - 0.25 * a).abs() <= 1e-6,
+                    "{name}[{i}]: step {q} at a quarter of the rate, {a} at the full"
+                );
+                anchored_moved += a.abs();
+            } else {
+                assert_eq!(a, q, "{name}[{i}]: a tactile column steps at the full rate");
+                tactile_moved += a.abs();
+            }
+        }
+    }
+    assert!(anchored_moved > 0.0 && tactile_moved > 0.0);
+    // resumed, the fraction still holds: one step, save, resume, one step = two steps
+    let batch2 = random_batch(fresh.model().config(), 6, 5);
+    tq.rwfm_step(&batch2, &scores).unwrap();
+    let tmp = tempdir("anchored-lr");
+    let mut first = trainer(0.25);
+    first.rwfm_step(&batch, &scores).unwrap();
+    first.save(tmp.path()).unwrap();
+    let mut resumed = Trainer::resume(tmp.path()).unwrap();
+    assert_eq!(resumed.config().anchored_lr_scale, 0.25);
+    resumed.rwfm_step(&batch2, &scores).unwrap();
+    assert_eq!(flat(resumed.params()), flat(tq.params()));
+    // refused by name
+    let (t, tp, _) = teacher_from_baseline(&baseline, &bparams, 2, None, None).unwrap();
+    let cfg = TrainConfig {
+        anchored_lr_scale: 0.0,
+        ..TrainConfig::default()
+    };
+    let err = Trainer::new(t, tp, cfg).unwrap_err().to_string();
+    assert!(err.contains("anchored_lr_scale"), "{err}");
+}
