@@ -51,6 +51,9 @@ fn sampled_relative_commands_stay_in_the_action_range() {
     let cfg = relative_cfg();
     let (model, params) = FlowModel::init(&cfg, 2).unwrap();
     let mut policy = FlowPolicy::new(model, params, 0);
+    // sampled as trained (scale 1), the untrained model's chunks spread widest; at the
+    // default scale they may stay clear of the clamp this test is about
+    policy.set_noise_scale(1.0).unwrap();
     let mut rng = SeededRng::new(4);
     let mut obs = random_obs(&cfg, &mut rng, 0);
     // the right gripper's state near the top of the range: state + delta (up to
