@@ -173,21 +173,7 @@ fn tactile_scale_and_weight_floor(out: &std::path::Path) {
         "{err}"
     );
     // a baseline refuses the teacher's options instead of ignoring them
-    let o = Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
-        .args([
-            "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
-        ])
-        .args(["--tactile-scale", "dataset", "--dataset"])
-        .arg(out.join("dataset"))
-        .arg("--out")
-        .arg(out.join("ts/b.safetensors"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && err.contains("--tactile-scale is a teacher's option"),
-        "{err}"
-    );
+    baseline_refuses(out, "ts", &["--tactile-scale", "dataset"]);
     let o = teacher(&["--tactile-scale", "dataset", "--rwfm-w-min", "0.05"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let read = |p: std::path::PathBuf| -> serde_json::Value {
@@ -217,14 +203,7 @@ fn tactile_gain(out: &std::path::Path) {
         a.extend_from_slice(args);
         let o = train_teacher(out, dir, &a);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let csv = std::fs::read_to_string(out.join(dir).join("t.loss.csv")).unwrap();
-        csv.lines()
-            .nth(2)
-            .unwrap()
-            .split(',')
-            .nth(1)
-            .unwrap()
-            .to_string()
+        second_step_loss(out, dir)
     };
     let plain = second_loss("tg-plain", &[]);
     assert_eq!(plain, second_loss("tg-again", &[]), "same seed, same step");
@@ -236,6 +215,13 @@ fn tactile_gain(out: &std::path::Path) {
         !o.status.success() && err.contains("tactile gain 0.5") && !err.contains("panicked"),
         "{err}"
     );
+}
+
+/// `loss_total` of the second step in `out/dir/t.loss.csv`, as written.
+fn second_step_loss(out: &std::path::Path, dir: &str) -> String {
+    let csv = std::fs::read_to_string(out.join(dir).join("t.loss.csv")).unwrap();
+    let row = csv.lines().nth(2).unwrap();
+    row.split(',').nth(1).unwrap().to_string()
 }
 
 /// `train --kind teacher --anchored-lr-scale S` keeps the fraction in the checkpoint
@@ -252,19 +238,9 @@ fn anchored_lr_scale(out: &std::path::Path) {
         Some(0.1),
         "{t}"
     );
-    let second = |dir: &str| -> String {
-        let csv = std::fs::read_to_string(out.join(dir).join("t.loss.csv")).unwrap();
-        csv.lines()
-            .nth(2)
-            .unwrap()
-            .split(',')
-            .nth(1)
-            .unwrap()
-            .to_string()
-    };
     assert_ne!(
-        second("al"),
-        second("tg-plain"),
+        second_step_loss(out, "al"),
+        second_step_loss(out, "tg-plain"),
         "the fraction reaches the step"
     );
     let o = train_teacher(out, "al-bad", &["--anchored-lr-scale", "0"]);
@@ -273,21 +249,31 @@ fn anchored_lr_scale(out: &std::path::Path) {
         !o.status.success() && err.contains("anchored learning-rate scale 0"),
         "{err}"
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+    baseline_refuses(out, "al", &["--anchored-lr-scale", "0.5"]);
+}
+
+/// A 2-step baseline on the tiny run's dataset, written to `out/dir/b.safetensors`,
+/// with `args` added.
+fn train_baseline(out: &std::path::Path, dir: &str, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
         .args([
             "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
         ])
-        .args(["--anchored-lr-scale", "0.5", "--dataset"])
+        .args(args)
+        .arg("--dataset")
         .arg(out.join("dataset"))
         .arg("--out")
-        .arg(out.join("al/b.safetensors"))
+        .arg(out.join(dir).join("b.safetensors"))
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// `train --kind baseline` with a teacher's option `args[0]` fails and names it.
+fn baseline_refuses(out: &std::path::Path, dir: &str, args: &[&str]) {
+    let o = train_baseline(out, dir, args);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && err.contains("--anchored-lr-scale is a teacher's option"),
-        "{err}"
-    );
+    let named = format!("{} is a teacher's option", args[0]);
+    assert!(!o.status.success() && err.contains(&named), "{err}");
 }
 
 /// A new baseline compands its grippers by default: one map per gripper (values 5
@@ -296,17 +282,7 @@ fn anchored_lr_scale(out: &std::path::Path) {
 fn compand_grippers(out: &std::path::Path) {
     let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
     let train = |dir: &str, extra: &[&str]| -> serde_json::Value {
-        let o = bin()
-            .args([
-                "train", "--kind", "baseline", "--steps", "2", "--batch", "4",
-            ])
-            .args(extra)
-            .arg("--dataset")
-            .arg(out.join("dataset"))
-            .arg("--out")
-            .arg(out.join(dir).join("b.safetensors"))
-            .output()
-            .unwrap();
+        let o = train_baseline(out, dir, extra);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         serde_json::from_str(&std::fs::read_to_string(out.join(dir).join("b.json")).unwrap())
             .unwrap()
