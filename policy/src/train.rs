@@ -206,7 +206,9 @@ impl Trainer {
             None => None,
         };
         let s = self.cfg.anchored_lr_scale;
-        if let (Some((anchor, _)), true) = (&self.anchor, s != 1.0) {
+        if s != 1.0
+            && let Some((anchor, _)) = &self.anchor
+        {
             let device = self.model.device().clone();
             for (name, dims, block) in anchor.blocks() {
                 // 1 everywhere, s on the block θ0 covers

@@ -467,15 +467,10 @@ fn anchored_parameters_step_at_their_fraction_of_the_rate_and_the_tactile_column
     t1.rwfm_step(&batch, &scores).unwrap();
     let mut tq = trainer(0.25);
     tq.rwfm_step(&batch, &scores).unwrap();
-    let cols = fresh
-        .params()
-        .var(STATE_PROJ_WEIGHT)
-        .unwrap()
-        .dims()
-        .to_vec()[1];
+    let cols = fresh.params().var(STATE_PROJ_WEIGHT).unwrap().dims()[1];
     let (mut anchored_moved, mut tactile_moved) = (0.0f32, 0.0f32);
     for ((name, d1), (_, dq)) in moved(&t1).iter().zip(&moved(&tq)) {
-        // (index, is it in the block the baseline covers)
+        // whether value i lies in the block θ0 covers (of W_T, its first arm_dof columns)
         let in_block = |i: usize| name != STATE_PROJ_WEIGHT || i % cols < bcfg.arm_dof;
         if !anchored.contains(name) {
             assert_eq!(d1, dq, "{name} is new to the teacher: the full rate");
