@@ -49,10 +49,12 @@ pub struct ReproduceArgs {
 struct Scale {
     spec: GenerateSpec,
     /// Optimizer steps of the baseline, of the teacher (with the steps its learning
-    /// rate decays over; the rest run at the floor) and of the student.
+    /// rate decays over; the rest run at the floor), of the student's tactile-token
+    /// head (fitted alone on the teacher's tokens) and of the student's Stage 3.
     baseline_steps: u64,
     teacher_steps: u64,
     teacher_decay_steps: u64,
+    token_steps: u64,
     steps: u64,
     batch: usize,
     stride: usize,
@@ -78,7 +80,8 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
             baseline_steps: 20,
             teacher_steps: 20,
             teacher_decay_steps: 20,
-            steps: 20,
+            token_steps: 20,
+            steps: 0,
             batch: 16,
             stride: 8,
             distill_stride: 8,
@@ -91,11 +94,16 @@ fn scale(name: &str, seed: u64) -> Result<Scale> {
             // student start from trained weights. The teacher's learning rate
             // decays over 2000 steps and 2000 more run at its floor: 48.3% on the
             // test seeds 1000-1019 against 35.0% stopped at 2000 (validation 26
-            // against 22 of 60); the student takes 2000
+            // against 22 of 60). The student is the teacher's weights with a
+            // tactile-token head fitted 20,000 steps and no Stage 3: of 180 trials
+            // (three seed sets) 124 against 115 for session 17's student (Stage 3,
+            // 2000 steps, no head), 111 with the head and 2000 Stage 3 steps after
+            // it, 120 with the head fitted 5000 steps (policy/README.md, session 18)
             baseline_steps: 4000,
             teacher_steps: 4000,
             teacher_decay_steps: 2000,
-            steps: 2000,
+            token_steps: 20_000,
+            steps: 0,
             batch: 64,
             stride: 1,
             // every other frame (15 Hz starts of 50-step chunks, which overlap by
@@ -234,7 +242,13 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         &mut on_step(&pb),
     )?;
     pb.finish_and_clear();
-    stage(&format!("distilling the student ({} steps)", sc.steps), t0);
+    stage(
+        &format!(
+            "distilling the student (tactile-token head {} steps, Stage 3 {} steps)",
+            sc.token_steps, sc.steps
+        ),
+        t0,
+    );
     // one bar for Stage 1 (teacher chunks) and then Stage 3 (optimizer steps)
     let pb = bar_of(0, "")?;
     let (_, distill) = training::distill(
@@ -242,7 +256,11 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         &datasets,
         &path("student"),
         AlphaD::DEFAULT,
-        None,
+        training::StudentOptions {
+            init_baseline: None,
+            tactile_token: true,
+            token_steps: sc.token_steps,
+        },
         &TrainOptions {
             resume: false,
             stride: sc.distill_stride,
@@ -263,6 +281,11 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
                 pb.set_message("teacher chunks");
             },
             on_step: &mut on_step(&pb),
+            on_token: &mut |done, total, _| {
+                pb.set_length(total);
+                pb.set_position(done);
+                pb.set_message("token head");
+            },
         },
     )?;
     pb.finish_and_clear();
@@ -301,7 +324,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     // 7. our tables beside the paper's
     let mut md = String::new();
     md.push_str(&format!(
-        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student {}; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student: the teacher's weights without its tactile encoder, a tactile-token head fitted {} steps on the teacher's tokens and {} Stage 3 steps; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
         a.scale,
         a.seed,
         ds.info().total_episodes,
@@ -309,6 +332,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         sc.baseline_steps,
         sc.teacher_steps,
         sc.teacher_decay_steps,
+        sc.token_steps,
         sc.steps,
         sc.distill_stride,
         sc.trials,

@@ -139,6 +139,19 @@ pub struct DistillArgs {
     /// through Stage 3's targets.
     #[arg(long)]
     pub init_baseline: Option<PathBuf>,
+    /// Give the student a head that predicts the teacher's tactile token (what its
+    /// touch adds to the right arm's state token, W_T[:, 6:] f) from the student's
+    /// own inputs, fitted to the teacher's tokens during Stage 3: the paper's
+    /// "distilled tactile token". The student still reads no tactile map.
+    #[arg(long)]
+    pub tactile_token: bool,
+    /// With --tactile-token: steps that fit the head alone (batches of 256) before
+    /// Stage 3, which then goes on fitting it beside the actions (default 20000:
+    /// 98% of the teacher's token variance on held-out episodes at paper scale).
+    /// `reproduce` uses `--steps 0` after it: Stage 3 moves the features the head
+    /// reads (policy/README.md, session 18).
+    #[arg(long)]
+    pub token_steps: Option<u64>,
     #[command(flatten)]
     pub common: LoopArgs,
 }
@@ -288,6 +301,9 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
             bail!("{flag} {v}: must be in 0..1");
         }
     }
+    if let (Some(n), false) = (a.token_steps, a.tactile_token) {
+        bail!("--token-steps {n} fits the tactile-token head: add --tactile-token");
+    }
     let datasets = open_all(&a.common.dataset)?;
     let pb = bar(a.common.steps)?;
     let t0 = Instant::now();
@@ -296,7 +312,11 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         &datasets,
         &a.common.out,
         alpha_d,
-        a.init_baseline.as_deref(),
+        training::StudentOptions {
+            init_baseline: a.init_baseline.as_deref(),
+            tactile_token: a.tactile_token,
+            token_steps: a.token_steps.unwrap_or(training::TOKEN_STEPS),
+        },
         &options(&a.common, false, training::DISTILL_LR)?,
         training::DistillProgress {
             // `suspend` clears a drawn bar for the line and still prints when the bar
@@ -306,6 +326,9 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
                 pb.set_message(format!("stage 1: teacher targets {done}/{total}"))
             },
             on_step: &mut on_step(&pb),
+            on_token: &mut |done, total, loss| {
+                pb.set_message(format!("token head {done}/{total}  mse {loss:.5}"))
+            },
         },
     )
     .with_context(|| {
@@ -338,6 +361,17 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
         report.val_mse_vs_teacher_before,
         report.val_mse_vs_teacher_after
     );
+    if let (Some(b), Some(a)) = (report.val_token_before, report.val_token_after) {
+        say!(
+            "tactile token (held-out episodes, {} frames, {} in contact): the head explains {:.1}% of the teacher's token variance ({:.1}% in contact) before Stage 3, {:.1}% ({:.1}%) after",
+            a.frames,
+            a.contact_frames,
+            100.0 * b.r2,
+            100.0 * b.contact_r2,
+            100.0 * a.r2,
+            100.0 * a.contact_r2
+        );
+    }
     Ok(())
 }
 

@@ -59,6 +59,17 @@ fn reproduce_tiny_writes_every_report() {
         md.contains("Kendall") && md.contains("w/ TD, async"),
         "{md}"
     );
+    // reproduce's student predicts the teacher's tactile token, fitted on its own
+    // (no Stage 3), and the report says how well
+    let student: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("models/student.json")).unwrap()).unwrap();
+    assert_eq!(student["model"]["tactile_token"], true, "{student}");
+    let r2 = j["distill"]["val_token_after"]["r2"].as_f64();
+    assert!(
+        r2.is_some_and(|r| r.is_finite() && r <= 1.0),
+        "{}",
+        j["distill"]
+    );
     // the default teacher weights its samples by the reward without taking it as a
     // condition
     let teacher: serde_json::Value =
@@ -87,6 +98,7 @@ fn reproduce_tiny_writes_every_report() {
     anchored_lr_scale(&out);
     compand_grippers(&out);
     student_from_the_baseline(&out);
+    tactile_token(&out);
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -479,4 +491,71 @@ fn student_from_the_baseline(out: &std::path::Path) {
     let o = distill("models/baseline.safetensors", &["--lr", "3e-4"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(lr("fb/s.json"), 3e-4);
+}
+
+/// `distill --tactile-token`: the student gets the token head (its checkpoint says
+/// so and holds the head's tensors), the run reports how much of the teacher's token
+/// the head explains, and the student is evaluated closed loop without tactile maps.
+fn tactile_token(out: &std::path::Path) {
+    let bin = || Command::new(env!("CARGO_BIN_EXE_haptic-twin"));
+    let o = bin()
+        .args([
+            "distill",
+            "--steps",
+            "2",
+            "--batch",
+            "4",
+            "--stride",
+            "8",
+            "--tactile-token",
+        ])
+        .arg("--teacher")
+        .arg(out.join("models/teacher.safetensors"))
+        .arg("--dataset")
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join("tok/s.safetensors"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("tactile-token head"), "{err}");
+    assert!(
+        said.contains("tactile token (held-out episodes") && said.contains("the head explains"),
+        "{said}"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("tok/s.json")).unwrap()).unwrap();
+    assert_eq!(meta["model"]["tactile_token"], true, "{meta}");
+    // the students of `distill` without the flag have no head
+    let plain: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fb/s.json")).unwrap()).unwrap();
+    assert!(plain["model"].get("tactile_token").is_none(), "{plain}");
+    // the head's own fit needs the head
+    let o = bin()
+        .args(["distill", "--steps", "2", "--token-steps", "5"])
+        .arg("--teacher")
+        .arg(out.join("models/teacher.safetensors"))
+        .arg("--dataset")
+        .arg(out.join("dataset"))
+        .arg("--out")
+        .arg(out.join("tok/t.safetensors"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("add --tactile-token"),
+        "{err}"
+    );
+    let o = bin()
+        .args(["eval", "--scenario", "jar", "--trials", "1"])
+        .arg("--policy")
+        .arg(out.join("tok/s.safetensors"))
+        .arg("--out")
+        .arg(out.join("tok/eval"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("tok/eval/trials.csv").is_file());
 }

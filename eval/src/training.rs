@@ -507,9 +507,10 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use haptic_policy::checkpoint::{CheckpointPaths, load_model};
 use haptic_policy::distill::{
-    AlphaD, TeacherTargets, student_from_baseline, student_from_teacher, teacher_from_baseline,
-    teacher_targets,
+    AlphaD, TeacherTargets, TokenFit, student_from_baseline, student_from_teacher,
+    teacher_from_baseline, teacher_targets, with_tactile_token,
 };
+use haptic_policy::model::TOKEN_PREFIX;
 use haptic_policy::{
     Batch, FlowModel, LossCsv, ParamStore, PolicyKind, StepStats, TrainConfig, Trainer,
 };
@@ -1020,7 +1021,72 @@ pub struct DistillReport {
     pub val_fm_loss: f32,
     pub val_mse_vs_teacher_before: f64,
     pub val_mse_vs_teacher_after: f64,
+    /// With a tactile-token head: how well it predicts the teacher's token on the
+    /// held-out episodes' frames, after its own fit and after Stage 3.
+    pub val_token_before: Option<TokenR2>,
+    pub val_token_after: Option<TokenR2>,
 }
+
+/// The share of the teacher's tactile-token variance a student's head explains,
+/// `R² = 1 − Σ‖τ̂ − τ‖² / Σ‖τ − τ̄‖²`, over a set of frames and over those of them
+/// in contact (both pads' reading summed above [`CONTACT_LOAD_N`]).
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct TokenR2 {
+    pub frames: usize,
+    pub r2: f64,
+    pub contact_frames: usize,
+    pub contact_r2: f64,
+}
+
+/// A frame is in contact when its pads read more than this in all (N): the
+/// threshold `eval/examples/touch_use.rs` calls in-grasp.
+pub const CONTACT_LOAD_N: f32 = 2.0;
+
+fn r2_of(rows: &[(Vec<f32>, Vec<f32>)]) -> f64 {
+    let Some((_, first)) = rows.first() else {
+        return f64::NAN;
+    };
+    let d = first.len();
+    let mut mean = vec![0.0f64; d];
+    for (_, t) in rows {
+        for (m, &v) in mean.iter_mut().zip(t) {
+            *m += f64::from(v) / rows.len() as f64;
+        }
+    }
+    let (mut err, mut var) = (0.0f64, 0.0f64);
+    for (p, t) in rows {
+        for j in 0..d {
+            err += (f64::from(p[j]) - f64::from(t[j])).powi(2);
+            var += (f64::from(t[j]) - mean[j]).powi(2);
+        }
+    }
+    1.0 - err / var
+}
+
+/// How the student starts (Stage 2) and what it has beyond the teacher's weights.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StudentOptions<'a> {
+    /// Start from this baseline checkpoint (the teacher's own) instead of the teacher.
+    pub init_baseline: Option<&'a Path>,
+    /// Give the student a head that predicts the teacher's tactile token from its own
+    /// inputs, fitted during Stage 3 at the from-scratch learning rate
+    /// ([`TrainOptions::default`]'s `lr`, since the head starts fresh while the rest
+    /// goes on slowly from trained weights).
+    pub tactile_token: bool,
+    /// Steps that fit the head alone before Stage 3 ([`TokenFit`], batches of
+    /// [`TOKEN_FIT_BATCH`]; 0: the head learns only during Stage 3).
+    pub token_steps: u64,
+}
+
+/// Steps of the token head's own fit by default: on the paper dataset, with
+/// [`TOKEN_FIT_BATCH`], it explains 95% of the teacher's token variance on held-out
+/// episodes after 5000 steps and 98% after 20,000, and closed loop the student with
+/// no Stage 3 gains with it (120 and 124 of 180 trials; policy/README.md, session 18).
+pub const TOKEN_STEPS: u64 = 20_000;
+
+/// Batch of the token head's own fit: the head is small and its inputs cheap, so
+/// it sees more frames a step than Stage 3 does.
+pub const TOKEN_FIT_BATCH: usize = 256;
 
 /// What distillation tells its caller as it goes.
 pub struct DistillProgress<'a> {
@@ -1030,19 +1096,21 @@ pub struct DistillProgress<'a> {
     pub on_targets: &'a mut dyn FnMut(usize, usize),
     /// Stage 3: every step's statistics and the validation loss when computed.
     pub on_step: &'a mut dyn FnMut(&StepStats, Option<f32>),
+    /// The token head's own fit: steps done of the total, and the step's loss.
+    pub on_token: &'a mut dyn FnMut(u64, u64, f32),
 }
 
 /// Tactile distillation (§III-B): Stage 1 teacher targets for every sample (cached
 /// beside `out`), Stage 2 student initialisation (from the teacher as the paper
 /// does, or with `init_baseline` from that baseline checkpoint's weights), Stage 3
-/// blended-target training.
-#[allow(clippy::too_many_arguments)]
+/// blended-target training (with `student.tactile_token`, the token head fitted to
+/// the teacher's tactile tokens in the same steps).
 pub fn distill(
     teacher_path: &Path,
     datasets: &[Dataset],
     out: &Path,
     alpha_d: AlphaD,
-    init_baseline: Option<&Path>,
+    student: StudentOptions,
     opts: &TrainOptions,
     progress: DistillProgress,
 ) -> Result<(Trainer, DistillReport), DatasetError> {
@@ -1050,6 +1118,7 @@ pub fn distill(
         on_stage,
         on_targets,
         on_step,
+        on_token,
     } = progress;
     check_options(opts)?;
     let (tm, tp, _) = load_model(teacher_path).map_err(perr)?;
@@ -1062,7 +1131,7 @@ pub fn distill(
     }
     let cfg = tm.config().clone();
     // a baseline that does not fit the teacher is refused before Stage 1's minutes
-    let from_baseline = match init_baseline {
+    let from_baseline = match student.init_baseline {
         None => None,
         Some(path) => {
             let (bm, bp, _) = load_model(path).map_err(perr)?;
@@ -1127,8 +1196,82 @@ pub fn distill(
             student
         }
     };
+    let (sm, sp) = if student.tactile_token {
+        on_stage("stage 2: a tactile-token head on the student");
+        with_tactile_token(&sm, &sp, opts.seed).map_err(perr)?
+    } else {
+        (sm, sp)
+    };
     let scfg = sm.config().clone();
-    let mut trainer = Trainer::new(sm, sp, train_config(opts)).map_err(perr)?;
+    // the teacher's tactile token of every sample (deterministic: no noise), [n, proj_dim]
+    let teacher_tokens = if student.tactile_token {
+        let mut parts = vec![];
+        for chunk in set.samples.chunks(256) {
+            let b = batch_of(&set, &cfg, chunk)?;
+            let t = tm
+                .tactile_token(&b.obs)
+                .map_err(perr)?
+                .ok_or_else(|| DatasetError::Invalid("the teacher has no tactile token".into()))?;
+            parts.push(t.detach());
+        }
+        Some(
+            candle_core::Tensor::cat(&parts, 0)
+                .map_err(|e| DatasetError::Invalid(e.to_string()))?,
+        )
+    } else {
+        None
+    };
+    let tokens_of = |pos: &[usize]| -> Result<Option<candle_core::Tensor>, DatasetError> {
+        let Some(all) = &teacher_tokens else {
+            return Ok(None);
+        };
+        let idx: Vec<u32> = pos.iter().map(|&p| p as u32).collect();
+        let idx = candle_core::Tensor::from_vec(idx, pos.len(), &Device::Cpu)
+            .and_then(|i| all.index_select(&i, 0))
+            .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+        Ok(Some(idx))
+    };
+    // every held-out episode's frames (episodes 4, 9, 14, ...)
+    let held_out: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
+    let token_r2 = |model: &FlowModel| -> Result<Option<TokenR2>, DatasetError> {
+        if teacher_tokens.is_none() {
+            return Ok(None);
+        }
+        let (mut all, mut contact) = (vec![], vec![]);
+        for chunk in held_out.chunks(256) {
+            let addrs: Vec<(usize, usize)> = chunk.iter().map(|&p| set.samples[p]).collect();
+            let b = batch_of(&set, model.config(), &addrs)?;
+            let pred = model.tactile_token(&b.obs).map_err(perr)?;
+            let (Some(pred), Some(target)) = (pred, tokens_of(chunk)?) else {
+                return Ok(None);
+            };
+            let rows = |t: candle_core::Tensor| {
+                t.to_vec2::<f32>()
+                    .map_err(|e| DatasetError::Invalid(e.to_string()))
+            };
+            for ((p, t), &a) in rows(pred)?.into_iter().zip(rows(target)?).zip(&addrs) {
+                let load: f32 = set
+                    .sample(&cfg, a)
+                    .obs
+                    .tactile
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .flatten()
+                    .sum();
+                if load > CONTACT_LOAD_N {
+                    contact.push((p.clone(), t.clone()));
+                }
+                all.push((p, t));
+            }
+        }
+        Ok(Some(TokenR2 {
+            frames: all.len(),
+            r2: r2_of(&all),
+            contact_frames: contact.len(),
+            contact_r2: r2_of(&contact),
+        }))
+    };
     // validation: every 5th episode's samples, by position in the sample list
     let val_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
     let train_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 != 4).collect();
@@ -1138,6 +1281,39 @@ pub fn distill(
     };
     let pick =
         |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
+    let pos_set = TrainSet {
+        episodes: vec![],
+        samples: train_pos.iter().map(|&p| (p, 0)).collect(),
+    };
+    if student.tactile_token && student.token_steps > 0 {
+        // before the trainer exists, so its moving average starts from the fitted head
+        on_stage(&format!(
+            "stage 2: fitting the tactile-token head alone ({} steps of {TOKEN_FIT_BATCH})",
+            student.token_steps
+        ));
+        let mut fit =
+            TokenFit::new(&sp, student.token_steps, TrainOptions::default().lr).map_err(perr)?;
+        for step in 0..student.token_steps {
+            let mut rng = SeededRng::for_stream(opts.seed ^ step, "token-head");
+            let pos: Vec<usize> = pos_set
+                .draw(&mut rng, TOKEN_FIT_BATCH)
+                .into_iter()
+                .map(|(p, _)| p)
+                .collect();
+            let b = batch_of(&set, &scfg, &pick(&pos))?;
+            let tt = tokens_of(&pos)?
+                .ok_or_else(|| DatasetError::Invalid("no teacher tokens for the head".into()))?;
+            let loss = fit.step(&sm, &b.obs, &tt).map_err(perr)?;
+            on_token(step + 1, student.token_steps, loss);
+        }
+    }
+    let val_token_before = token_r2(&sm)?;
+    let mut trainer = Trainer::new(sm, sp, train_config(opts)).map_err(perr)?;
+    if student.tactile_token {
+        trainer
+            .set_lr_scale_of(TOKEN_PREFIX, TrainOptions::default().lr / opts.lr)
+            .map_err(perr)?;
+    }
     let val_batch = if val_pos.is_empty() {
         None
     } else {
@@ -1185,10 +1361,6 @@ pub fn distill(
     ));
     let csv_path = loss_csv_path(out);
     let mut csv = LossCsv::create(&csv_path).map_err(perr)?;
-    let pos_set = TrainSet {
-        episodes: vec![],
-        samples: train_pos.iter().map(|&p| (p, 0)).collect(),
-    };
     while trainer.step() < opts.steps {
         let mut rng = step_rng(opts.seed, trainer.step());
         let pos: Vec<usize> = pos_set
@@ -1204,7 +1376,11 @@ pub fn distill(
         let ta = targets
             .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
             .map_err(perr)?;
-        let stats = trainer.distill_step(&b, &ta, alpha_d).map_err(perr)?;
+        let stats = match tokens_of(&pos)? {
+            Some(tt) => trainer.distill_token_step(&b, &ta, alpha_d, &tt),
+            None => trainer.distill_step(&b, &ta, alpha_d),
+        }
+        .map_err(perr)?;
         log_step(
             &trainer,
             &stats,
@@ -1223,6 +1399,7 @@ pub fn distill(
         None => f32::NAN,
     };
     let after = mse(&trainer)?;
+    let val_token_r2 = token_r2(trainer.model())?;
     Ok((
         trainer,
         DistillReport {
@@ -1235,6 +1412,8 @@ pub fn distill(
             val_fm_loss,
             val_mse_vs_teacher_before: before,
             val_mse_vs_teacher_after: after,
+            val_token_before,
+            val_token_after: val_token_r2,
         },
     ))
 }

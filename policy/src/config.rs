@@ -339,6 +339,13 @@ pub struct ModelConfig {
     /// student; `None` for the baseline and for checkpoints without the key).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reward_condition: Option<RewardCondition>,
+    /// Student only: a head that predicts the teacher's tactile token from the
+    /// student's own inputs (the abstract's "distill a compact tactile token ... and
+    /// train a student VLA to predict that token from vision and state"), added to
+    /// the tactile arm's state token where the teacher adds `W_T[:, d_a:] f`.
+    /// Checkpoints without the key have none.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub tactile_token: bool,
 }
 
 /// The paper's Fig. 1: "this reward is passed as an additional condition directly
@@ -434,6 +441,7 @@ impl ModelConfig {
             euler_steps: 10,
             noise_scale: NOISE_SCALE,
             reward_condition: None,
+            tactile_token: false,
             norm: Normalization::so101(ARMS * ARM_DOF, ARMS * ARM_DOF, object_dim),
         }
     }
@@ -568,6 +576,15 @@ impl ModelConfig {
             }
         }
         check_noise_scale(self.noise_scale, "model.noise_scale")?;
+        if self.tactile_token && self.kind != PolicyKind::Student {
+            return Err(PolicyError::bad_config(
+                "model.tactile_token",
+                format!(
+                    "a {:?} model: only a student predicts the teacher's tactile token",
+                    self.kind
+                ),
+            ));
+        }
         if let Some(rc) = &self.reward_condition {
             rc.validate(self.tasks.len())?;
         }

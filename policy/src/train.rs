@@ -104,6 +104,9 @@ pub struct StepStats {
     pub loss_weighted: f32,
     /// `L_anchor`, when an anchor is set.
     pub loss_anchor: Option<f32>,
+    /// The tactile-token head's mean squared error against the teacher's tokens,
+    /// when it is fitted ([`Trainer::distill_token_step`]; part of `loss_total`).
+    pub loss_token: Option<f32>,
     /// `α` used for the weights (0 when no rewards were given).
     pub alpha: f64,
     /// `λ_anchor` used (0 without anchor).
@@ -287,14 +290,19 @@ impl Trainer {
         if batch.is_empty() {
             return Err(PolicyError::bad_input("batch", "no sample"));
         }
-        self.weighted_step(batch, weights, 0.0)
+        self.weighted_step(batch, weights, 0.0, None)
     }
 
+    /// `teacher_tokens` `[B, proj_dim]`: the teacher's tactile tokens of the batch,
+    /// which the model's token head is fitted to (mean squared error, added to the
+    /// loss; the head's inputs and output are detached elsewhere, so this term
+    /// trains the head alone).
     fn weighted_step(
         &mut self,
         batch: &Batch,
         weights: Option<&[f32]>,
         alpha: f64,
+        teacher_tokens: Option<&Tensor>,
     ) -> Result<StepStats> {
         let step = self.opt.step_count();
         let mut rng = self.rng.clone();
@@ -316,6 +324,35 @@ impl Trainer {
             }
             None => (l_w.clone(), None, 0.0),
         };
+        let l_token = match teacher_tokens {
+            Some(target) => {
+                let pred = match self.model.tactile_token(&batch.obs)? {
+                    Some(p) if self.model.config().tactile_token => p,
+                    _ => {
+                        return Err(PolicyError::bad_input(
+                            "model",
+                            "no tactile-token head to fit",
+                        ));
+                    }
+                };
+                if pred.dims() != target.dims() {
+                    return Err(PolicyError::bad_input(
+                        "teacher_tokens",
+                        format!(
+                            "shape {:?}, the head predicts {:?}",
+                            target.dims(),
+                            pred.dims()
+                        ),
+                    ));
+                }
+                Some((pred - target)?.sqr()?.mean_all()?)
+            }
+            None => None,
+        };
+        let total = match &l_token {
+            Some(l) => (total + l)?,
+            None => total,
+        };
         let grads = total.backward()?;
         let info = self.opt.step(&grads)?;
         self.update_ema(self.opt.step_count())?;
@@ -327,6 +364,7 @@ impl Trainer {
             loss_fm: per.mean_all()?.to_scalar::<f32>()?,
             loss_weighted: scalar(&l_w)?,
             loss_anchor: l_anchor.as_ref().map(scalar).transpose()?,
+            loss_token: l_token.as_ref().map(scalar).transpose()?,
             alpha,
             lambda_anchor: lambda,
             lr: info.lr,
@@ -351,7 +389,7 @@ impl Trainer {
         }
         let alpha = self.cfg.rwfm.alpha_at(self.step());
         let sw = sample_weights(scores, alpha, &self.cfg.rwfm)?;
-        let stats = self.weighted_step(batch, Some(&sw.weights), alpha)?;
+        let stats = self.weighted_step(batch, Some(&sw.weights), alpha, None)?;
         Ok((stats, sw))
     }
 
@@ -366,6 +404,48 @@ impl Trainer {
     ) -> Result<StepStats> {
         let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
         self.train_step(&batch.with_actions(blended)?, None)
+    }
+
+    /// [`Self::distill_step`] for a student with a tactile-token head, which is
+    /// fitted in the same step to `teacher_tokens` `[B, proj_dim]`, the teacher's
+    /// tactile tokens of the batch's frames ([`FlowModel::tactile_token`]).
+    pub fn distill_token_step(
+        &mut self,
+        batch: &Batch,
+        teacher_actions: &Tensor,
+        alpha_d: impl Into<AlphaD>,
+        teacher_tokens: &Tensor,
+    ) -> Result<StepStats> {
+        if batch.is_empty() {
+            return Err(PolicyError::bad_input("batch", "no sample"));
+        }
+        let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
+        self.weighted_step(
+            &batch.with_actions(blended)?,
+            None,
+            0.0,
+            Some(teacher_tokens),
+        )
+    }
+
+    /// Multiplies the learning rate of every parameter whose name starts with
+    /// `prefix` by `scale` (> 0), e.g. a freshly drawn head inside a model that is
+    /// fine-tuned slowly. Not saved: whoever sets it sets it again on resuming.
+    pub fn set_lr_scale_of(&mut self, prefix: &str, scale: f64) -> Result<()> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(PolicyError::bad_input(
+                format!("lr_scale.{prefix}"),
+                format!("{scale} is not a positive number"),
+            ));
+        }
+        let device = self.model.device().clone();
+        for (name, var) in self.params.vars() {
+            if name.starts_with(prefix) {
+                let f = (Tensor::ones(var.dims(), DType::F32, &device)? * scale)?;
+                self.opt.set_lr_scale(&name, Some(f))?;
+            }
+        }
+        Ok(())
     }
 
     /// Mean masked flow-matching loss on `batch` with noise from `seed` (the same

@@ -7,6 +7,7 @@ use super::layers::{Mlp2, linear_zero, time_embedding};
 use super::obs_encoder::ObsEncoder;
 use super::state_proj::StateProjection;
 use super::tactile_encoder::DualTactileEncoder;
+use super::token_head::TokenHead;
 use super::velocity_net::{PreparedContext, VelocityNet};
 use crate::batch::{Batch, ObsTensors};
 use crate::companding::Compander;
@@ -24,6 +25,27 @@ pub const STATE_PROJ_BIAS: &str = "state_proj.bias";
 /// Parameter-name prefix of the reward condition's map (see
 /// [`crate::RewardCondition`]), which a baseline does not have.
 pub const REWARD_PREFIX: &str = "reward_embedding.";
+/// Parameter-name prefix of a student's tactile-token head (see
+/// [`ModelConfig::tactile_token`]).
+pub const TOKEN_PREFIX: &str = "tactile_token.";
+
+/// Width of what a student's tactile-token head reads: the context MLP's own
+/// input `[obs_feat; task_emb; state_tokens]` (without the token), detached. The
+/// trunk's features predict the teacher's token far better than the raw inputs a
+/// head of the same size reads (policy/README.md, session 18: 95% of its variance
+/// after 5000 fitting steps against 64%, 85% after 20,000), so the head is fitted on
+/// the trunk it is deployed with.
+pub fn token_head_inputs(cfg: &ModelConfig) -> usize {
+    cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim
+}
+
+/// The context MLP's inputs `[obs_feat; task_emb; state_tokens]` and a token head's.
+struct ContextInput {
+    obs_feat: Tensor,
+    task: Tensor,
+    tokens: Tensor,
+    head_in: Option<Tensor>,
+}
 
 /// Per-dimension affine maps, `[1, n]` rows.
 #[derive(Debug, Clone)]
@@ -69,6 +91,9 @@ pub struct FlowModel {
     task_embedding: Embedding,
     state_proj: StateProjection,
     tactile_encoder: Option<DualTactileEncoder>,
+    /// A student's prediction of the teacher's tactile token, from the context's
+    /// other inputs (`cfg.tactile_token`).
+    token_head: Option<TokenHead>,
     context: Mlp2,
     /// `Linear(1 → ctx_dim)`, zero at initialisation, and the per-task targets
     /// `[tasks, 1]` (already divided by `c_A`), when the reward is a condition.
@@ -118,6 +143,16 @@ impl FlowModel {
                 vb.pp("state_proj"),
             )?,
             tactile_encoder,
+            token_head: if cfg.tactile_token {
+                Some(TokenHead::new(
+                    token_head_inputs(cfg),
+                    cfg.ctx_dim,
+                    cfg.proj_dim,
+                    vb.pp("tactile_token"),
+                )?)
+            } else {
+                None
+            },
             context: Mlp2::new(ctx_in, cfg.ctx_dim, cfg.ctx_dim, vb.pp("context"))?,
             reward: match &cfg.reward_condition {
                 Some(rc) => {
@@ -242,8 +277,9 @@ impl FlowModel {
         }
     }
 
-    /// The context `c` `[B, ctx_dim]` of a batch of observations.
-    pub fn context(&self, obs: &ObsTensors) -> Result<Tensor> {
+    /// The context MLP's inputs (without a student's predicted tactile token) and
+    /// what a token head reads.
+    fn context_input(&self, obs: &ObsTensors) -> Result<ContextInput> {
         obs.validate(&self.cfg)?;
         let q = self.state_norm.normalize(&obs.state)?;
         let obs_feat = match &self.obs_encoder {
@@ -269,6 +305,52 @@ impl FlowModel {
             _ => None,
         };
         let tokens = self.state_proj.forward(&q, f.as_ref())?;
+        let head_in = match &self.token_head {
+            Some(_) => Some(Tensor::cat(&[&obs_feat, &task, &tokens], 1)?.detach()),
+            None => None,
+        };
+        Ok(ContextInput {
+            obs_feat,
+            task,
+            tokens,
+            head_in,
+        })
+    }
+
+    /// The tactile token `[B, proj_dim]`: what touch adds to the tactile arm's state
+    /// token. The teacher's is `W_T[:, d_a:] f` of the batch's maps; a student with a
+    /// head (`cfg.tactile_token`) predicts it from what it observes (see
+    /// [`token_head_inputs`]), none of which the prediction trains (only the head
+    /// learns from a loss on the token). `None` for other models.
+    pub fn tactile_token(&self, obs: &ObsTensors) -> Result<Option<Tensor>> {
+        if let Some(enc) = &self.tactile_encoder {
+            obs.validate(&self.cfg)?;
+            let t = obs
+                .tactile
+                .as_ref()
+                .ok_or_else(|| PolicyError::bad_input("obs.tactile", "missing"))?;
+            let maps = (t / f64::from(self.cfg.norm.tactile_scale_n))?;
+            return Ok(self.state_proj.tactile_term(&enc.forward(&maps)?)?);
+        }
+        let (Some(head), Some(input)) = (&self.token_head, self.context_input(obs)?.head_in) else {
+            return Ok(None);
+        };
+        Ok(Some(head.forward(&input)?))
+    }
+
+    /// The context `c` `[B, ctx_dim]` of a batch of observations.
+    pub fn context(&self, obs: &ObsTensors) -> Result<Tensor> {
+        let ContextInput {
+            obs_feat,
+            task,
+            mut tokens,
+            head_in,
+        } = self.context_input(obs)?;
+        if let (Some(head), Some(input)) = (&self.token_head, head_in) {
+            // the action loss leaves the head alone: it learns the teacher's token only
+            let token = head.forward(&input)?.detach();
+            tokens = (tokens + self.state_proj.on_tactile_arm(&token)?)?;
+        }
         let c = self
             .context
             .forward(&Tensor::cat(&[&obs_feat, &task, &tokens], 1)?)?;

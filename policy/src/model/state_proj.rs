@@ -80,4 +80,25 @@ impl StateProjection {
         let tokens = self.linear.forward(&s)?; // [B, arms, proj_dim]
         tokens.reshape((b, ()))
     }
+
+    /// What the tactile embedding `f` `[B, tactile_dim]` adds to the tactile arm's
+    /// token, `W_T[:, arm_dof:] f` `[B, proj_dim]` (the teacher's "tactile token";
+    /// `None` for a projection without tactile columns).
+    pub fn tactile_term(&self, f: &Tensor) -> Result<Option<Tensor>> {
+        let Some(td) = self.tactile_dim else {
+            return Ok(None);
+        };
+        let w = self.linear.weight().narrow(1, self.arm_dof, td)?;
+        Ok(Some(f.matmul(&w.t()?)?))
+    }
+
+    /// `token` `[B, proj_dim]` in the tactile arm's slot of `[B, arms · proj_dim]`,
+    /// zeros in the others': what adds a tactile token to [`Self::forward`]'s tokens.
+    pub fn on_tactile_arm(&self, token: &Tensor) -> Result<Tensor> {
+        let zeros = token.zeros_like()?;
+        let per_arm: Vec<&Tensor> = (0..self.arms)
+            .map(|a| if a == self.tactile_arm { token } else { &zeros })
+            .collect();
+        Tensor::cat(&per_arm, 1)
+    }
 }

@@ -79,6 +79,16 @@ pub fn random_batch(cfg: &ModelConfig, b: usize, seed: u64) -> Batch {
     Batch::from_samples(&samples, cfg, &Device::Cpu).expect("batch")
 }
 
+/// Starting noise `[b, values]`, `N(0, 1)` drawn from `seed`.
+pub fn unit_noise(seed: u64, b: usize, values: usize) -> candle_core::Tensor {
+    candle_core::Tensor::from_vec(
+        SeededRng::new(seed).normal_vec(b * values),
+        (b, values),
+        &Device::Cpu,
+    )
+    .expect("noise")
+}
+
 /// Every tensor of a store as flat `f32`s, sorted by name.
 pub fn flat(params: &ParamStore) -> Vec<(String, Vec<f32>)> {
     params

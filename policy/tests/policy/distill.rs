@@ -3,11 +3,13 @@
 
 use candle_core::{Device, IndexOp, Tensor};
 use haptic_policy::distill::*;
-use haptic_policy::model::{REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX};
+use haptic_policy::model::{
+    REWARD_PREFIX, STATE_PROJ_BIAS, STATE_PROJ_WEIGHT, TACTILE_PREFIX, TOKEN_PREFIX,
+};
 use haptic_policy::*;
 
 use crate::common::{
-    flat, max_abs_diff, param_bits, random_batch, randomize_output_layer, tiny_cfg,
+    flat, max_abs_diff, param_bits, random_batch, randomize_output_layer, tiny_cfg, unit_noise,
 };
 
 /// A teacher made from a baseline and trained a few SA-RWFM steps, so that every
@@ -59,12 +61,7 @@ fn teacher_from_baseline_extends_w_with_zero_tactile_columns_and_acts_alike() {
     assert_eq!(theta0.len(), bparams.names().len());
     // the fresh teacher acts as the baseline, whatever it touches
     let batch = random_batch(&teacher.config().clone(), 4, 8);
-    let noise = Tensor::from_vec(
-        SeededRng::new(1).normal_vec(4 * bcfg.chunk_values()),
-        (4, bcfg.chunk_values()),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let noise = unit_noise(1, 4, bcfg.chunk_values());
     let at = teacher.sample(&batch.obs, &noise, 10).unwrap();
     let ab = baseline.sample(&batch.obs, &noise, 10).unwrap();
     let diff = max_abs_diff(&at, &ab);
@@ -396,12 +393,7 @@ fn a_student_from_the_baseline_acts_as_the_baseline_and_a_foreign_baseline_is_re
         );
     }
     let batch = random_batch(student.config(), 4, 8);
-    let noise = Tensor::from_vec(
-        SeededRng::new(3).normal_vec(4 * bcfg.chunk_values()),
-        (4, bcfg.chunk_values()),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let noise = unit_noise(3, 4, bcfg.chunk_values());
     let a_s = student.sample(&batch.obs, &noise, 10).unwrap();
     let a_b = baseline.sample(&batch.obs, &noise, 10).unwrap();
     assert_eq!(max_abs_diff(&a_s, &a_b), 0.0, "the student is the baseline");
@@ -509,4 +501,189 @@ fn anchored_parameters_step_at_their_fraction_of_the_rate_and_the_tactile_column
     };
     let err = Trainer::new(t, tp, cfg).unwrap_err().to_string();
     assert!(err.contains("anchored_lr_scale"), "{err}");
+}
+
+/// The distilled tactile token (`with_tactile_token`, `distill_token_step`): the
+/// teacher's token is what its maps add to the right arm's state token; a fresh head
+/// leaves the student exactly as Stage 2 made it; a token step moves the rest of the
+/// student exactly as a plain Stage 3 step does (the head's loss reaches only the
+/// head), and repeated steps fit the head to the teacher's tokens; a checkpoint keeps
+/// the head; only a student without one gets one, and only a student may have one.
+#[test]
+fn a_tactile_token_head_starts_silent_learns_the_teachers_token_and_trains_only_itself() {
+    let (teacher, tparams) = trained_teacher();
+    let make = || {
+        let (s, sp, _) = student_from_teacher(&teacher, &tparams).unwrap();
+        let (t, tp) = with_tactile_token(&s, &sp, 7).unwrap();
+        (s, sp, t, tp)
+    };
+    let (student, sparams, tok, tokp) = make();
+    assert!(tok.config().tactile_token && !tok.inputs().tactile);
+    let cfg = tok.config().clone();
+    // the same seed draws the same observations; the teacher's batch also has maps
+    let batch = random_batch(&cfg, 6, 3);
+    let tbatch = random_batch(teacher.config(), 6, 3);
+    assert_eq!(
+        batch.obs.state.to_vec2::<f32>().unwrap(),
+        tbatch.obs.state.to_vec2::<f32>().unwrap()
+    );
+
+    // the teacher's token: f through W_T's tactile columns, and not zero
+    let tt = teacher.tactile_token(&tbatch.obs).unwrap().unwrap();
+    let f = teacher
+        .tactile_embedding(tbatch.obs.tactile.as_ref().unwrap())
+        .unwrap()
+        .unwrap();
+    let w_tac = tparams
+        .var(STATE_PROJ_WEIGHT)
+        .unwrap()
+        .as_tensor()
+        .i((.., 6..))
+        .unwrap();
+    let by_hand = f.matmul(&w_tac.t().unwrap()).unwrap();
+    assert_eq!(tt.dims(), &[6, cfg.proj_dim]);
+    assert!(max_abs_diff(&tt, &by_hand) < 1e-6);
+    let size = tt
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!(size > 1e-4, "the trained teacher's token is {size}");
+    assert!(
+        student.tactile_token(&batch.obs).unwrap().is_none(),
+        "a plain student has none"
+    );
+
+    // a fresh head predicts nothing and the student acts as before, bit for bit
+    let pred0 = tok.tactile_token(&batch.obs).unwrap().unwrap();
+    assert_eq!(
+        pred0
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap(),
+        0.0
+    );
+    let noise = unit_noise(4, 6, cfg.chunk_values());
+    assert_eq!(
+        max_abs_diff(
+            &tok.sample(&batch.obs, &noise, 10).unwrap(),
+            &student.sample(&batch.obs, &noise, 10).unwrap()
+        ),
+        0.0
+    );
+
+    // one step each (clipping off: a global norm would couple the two losses)
+    let tc = TrainConfig {
+        optimizer: AdamWConfig {
+            grad_clip_norm: None,
+            ..AdamWConfig::default()
+        },
+        ..TrainConfig::default()
+    };
+    let targets = teacher_targets(&teacher, &tbatch.obs, &mut SeededRng::new(0)).unwrap();
+    let mut plain = Trainer::new(student, sparams, tc.clone()).unwrap();
+    let mut fitted = Trainer::new(tok, tokp, tc).unwrap();
+    let sp = plain
+        .distill_step(&batch, &targets, AlphaD::DEFAULT)
+        .unwrap();
+    let sf = fitted
+        .distill_token_step(&batch, &targets, AlphaD::DEFAULT, &tt)
+        .unwrap();
+    assert_eq!(sp.loss_fm.to_bits(), sf.loss_fm.to_bits());
+    assert!(sp.loss_token.is_none());
+    let first = sf.loss_token.unwrap();
+    for name in plain.params().names() {
+        assert_eq!(
+            param_bits(plain.params(), &name),
+            param_bits(fitted.params(), &name),
+            "{name}"
+        );
+    }
+    let head: Vec<String> = fitted
+        .params()
+        .names()
+        .into_iter()
+        .filter(|n| n.starts_with(TOKEN_PREFIX))
+        .collect();
+    assert_eq!(head.len(), 4, "{head:?}");
+    let moved = param_bits(fitted.params(), "tactile_token.fc2.weight");
+    assert!(
+        moved.iter().any(|&b| b != 0),
+        "the head's output layer moved"
+    );
+    let mut last = first;
+    for _ in 0..60 {
+        last = fitted
+            .distill_token_step(&batch, &targets, AlphaD::DEFAULT, &tt)
+            .unwrap()
+            .loss_token
+            .unwrap();
+    }
+    assert!(last < 0.5 * first, "token error {first} → {last}");
+    // a wrong-shaped target is refused by name
+    let err = fitted
+        .distill_token_step(
+            &batch,
+            &targets,
+            AlphaD::DEFAULT,
+            &tt.narrow(1, 0, 4).unwrap(),
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("teacher_tokens"), "{err}");
+
+    // the head's own fit, before Stage 3, moves the head and nothing else
+    let (_, _, lone, lonep) = make();
+    let before = flat(&lonep);
+    let mut fit = TokenFit::new(&lonep, 60, 1e-3).unwrap();
+    let l0 = fit.step(&lone, &batch.obs, &tt).unwrap();
+    let mut l = l0;
+    for _ in 1..60 {
+        l = fit.step(&lone, &batch.obs, &tt).unwrap();
+    }
+    assert!(l < 0.5 * l0, "the head's own fit: {l0} → {l}");
+    for ((name, was), (_, now)) in before.iter().zip(flat(&lonep)) {
+        assert_eq!(
+            *was != now,
+            name.starts_with(TOKEN_PREFIX),
+            "{name} moved: {}",
+            *was != now
+        );
+    }
+    assert!(
+        fit.step(&teacher, &tbatch.obs, &tt).is_err(),
+        "a teacher has no head to fit"
+    );
+
+    // the checkpoint keeps the head
+    let tmp = tempdir("token-head");
+    save_model(tmp.path(), fitted.model(), fitted.params(), None).unwrap();
+    let (m, _, meta) = load_model(tmp.path()).unwrap();
+    assert!(meta.model.tactile_token);
+    assert_eq!(
+        max_abs_diff(
+            &m.tactile_token(&batch.obs).unwrap().unwrap(),
+            &fitted.model().tactile_token(&batch.obs).unwrap().unwrap()
+        ),
+        0.0
+    );
+
+    // who may have a head
+    let err = with_tactile_token(&teacher, &tparams, 7)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("Teacher"), "{err}");
+    let err = with_tactile_token(fitted.model(), fitted.params(), 7)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("with a head"), "{err}");
+    let mut bad = teacher.config().clone();
+    bad.tactile_token = true;
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("model.tactile_token"), "{err}");
 }
