@@ -1069,9 +1069,10 @@ pub struct StudentOptions<'a> {
     /// Start from this baseline checkpoint (the teacher's own) instead of the teacher.
     pub init_baseline: Option<&'a Path>,
     /// Give the student a head that predicts the teacher's tactile token from its own
-    /// inputs, fitted during Stage 3 at the from-scratch learning rate
-    /// ([`TrainOptions::default`]'s `lr`, since the head starts fresh while the rest
-    /// goes on slowly from trained weights).
+    /// features, fitted alone for `token_steps` and then, beside the actions, in
+    /// every Stage 3 step; always at the from-scratch learning rate
+    /// ([`TrainOptions::default`]'s `lr`), since the head starts fresh while the rest
+    /// goes on slowly from trained weights.
     pub tactile_token: bool,
     /// Steps that fit the head alone before Stage 3 ([`TokenFit`], batches of
     /// [`TOKEN_FIT_BATCH`]; 0: the head learns only during Stage 3).
@@ -1231,7 +1232,8 @@ pub fn distill(
             .map_err(|e| DatasetError::Invalid(e.to_string()))?;
         Ok(Some(idx))
     };
-    // every held-out episode's frames (episodes 4, 9, 14, ...)
+    // held out: every 5th episode's samples (episodes 4, 9, 14, ...), by position in
+    // the sample list
     let held_out: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
     let token_r2 = |model: &FlowModel| -> Result<Option<TokenR2>, DatasetError> {
         if teacher_tokens.is_none() {
@@ -1272,12 +1274,11 @@ pub fn distill(
             contact_r2: r2_of(&contact),
         }))
     };
-    // validation: every 5th episode's samples, by position in the sample list
-    let val_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
+    // validation: 64 of the held-out samples, spread evenly
     let train_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 != 4).collect();
     let val_pos: Vec<usize> = {
-        let step = (val_pos.len() / 64).max(1);
-        val_pos.iter().step_by(step).take(64).copied().collect()
+        let step = (held_out.len() / 64).max(1);
+        held_out.iter().step_by(step).take(64).copied().collect()
     };
     let pick =
         |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
@@ -1399,7 +1400,7 @@ pub fn distill(
         None => f32::NAN,
     };
     let after = mse(&trainer)?;
-    let val_token_r2 = token_r2(trainer.model())?;
+    let val_token_after = token_r2(trainer.model())?;
     Ok((
         trainer,
         DistillReport {
@@ -1413,7 +1414,7 @@ pub fn distill(
             val_mse_vs_teacher_before: before,
             val_mse_vs_teacher_after: after,
             val_token_before,
-            val_token_after: val_token_r2,
+            val_token_after,
         },
     ))
 }

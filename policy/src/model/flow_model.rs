@@ -30,11 +30,13 @@ pub const REWARD_PREFIX: &str = "reward_embedding.";
 pub const TOKEN_PREFIX: &str = "tactile_token.";
 
 /// Width of what a student's tactile-token head reads: the context MLP's own
-/// input `[obs_feat; task_emb; state_tokens]` (without the token), detached. The
-/// trunk's features predict the teacher's token far better than the raw inputs a
-/// head of the same size reads (policy/README.md, session 18: 95% of its variance
-/// after 5000 fitting steps against 64%, 85% after 20,000), so the head is fitted on
-/// the trunk it is deployed with.
+/// input `[obs_feat; task_emb; state_tokens]` (without the token), detached. From
+/// the trunk's features the head explains more of the teacher's token than the
+/// same head does from the raw inputs (joint state, object pose, task): on the
+/// paper dataset 95% of its variance after 5000 fitting steps and 98% after 20,000,
+/// against 64% and 85% (policy/README.md, session 18). A head so fitted reads
+/// features that Stage 3 would move, so it is fitted on the trunk it is deployed
+/// with.
 pub fn token_head_inputs(cfg: &ModelConfig) -> usize {
     cfg.obs_dim + cfg.task_dim + cfg.arms * cfg.proj_dim
 }
@@ -323,14 +325,16 @@ impl FlowModel {
     /// [`token_head_inputs`]), none of which the prediction trains (only the head
     /// learns from a loss on the token). `None` for other models.
     pub fn tactile_token(&self, obs: &ObsTensors) -> Result<Option<Tensor>> {
-        if let Some(enc) = &self.tactile_encoder {
+        if self.tactile_encoder.is_some() {
             obs.validate(&self.cfg)?;
             let t = obs
                 .tactile
                 .as_ref()
                 .ok_or_else(|| PolicyError::bad_input("obs.tactile", "missing"))?;
-            let maps = (t / f64::from(self.cfg.norm.tactile_scale_n))?;
-            return Ok(self.state_proj.tactile_term(&enc.forward(&maps)?)?);
+            return match self.tactile_embedding(t)? {
+                Some(f) => Ok(self.state_proj.tactile_term(&f)?),
+                None => Ok(None),
+            };
         }
         let (Some(head), Some(input)) = (&self.token_head, self.context_input(obs)?.head_in) else {
             return Ok(None);
