@@ -393,6 +393,37 @@ pub fn with_tactile_token(
     Ok((model, new_params))
 }
 
+/// The mean squared error of a student's predicted tactile token against the
+/// teacher's, `teacher_tokens` `[B, proj_dim]` for the frames of `obs` (errors: a
+/// model without a token head, a target of another shape). Only the head's
+/// parameters get its gradient ([`FlowModel::tactile_token`]).
+pub fn token_loss(
+    student: &FlowModel,
+    obs: &ObsTensors,
+    teacher_tokens: &Tensor,
+) -> Result<Tensor> {
+    let pred = match student.tactile_token(obs)? {
+        Some(p) if student.config().tactile_token => p,
+        _ => {
+            return Err(PolicyError::bad_input(
+                "student",
+                "no tactile-token head to fit",
+            ));
+        }
+    };
+    if pred.dims() != teacher_tokens.dims() {
+        return Err(PolicyError::bad_input(
+            "teacher_tokens",
+            format!(
+                "shape {:?}, the head predicts {:?}",
+                teacher_tokens.dims(),
+                pred.dims()
+            ),
+        ));
+    }
+    Ok((pred - teacher_tokens)?.sqr()?.mean_all()?)
+}
+
 /// Fits a student's tactile-token head alone to the teacher's tokens, before Stage 3:
 /// AdamW on the mean squared error of [`FlowModel::tactile_token`] against the
 /// teacher's, peak `lr` with a 5% warm-up and a cosine to a tenth over `steps`.
@@ -427,26 +458,7 @@ impl TokenFit {
         obs: &ObsTensors,
         teacher_tokens: &Tensor,
     ) -> Result<f32> {
-        let pred = match student.tactile_token(obs)? {
-            Some(p) if student.config().tactile_token => p,
-            _ => {
-                return Err(PolicyError::bad_input(
-                    "student",
-                    "no tactile-token head to fit",
-                ));
-            }
-        };
-        if pred.dims() != teacher_tokens.dims() {
-            return Err(PolicyError::bad_input(
-                "teacher_tokens",
-                format!(
-                    "shape {:?}, the head predicts {:?}",
-                    teacher_tokens.dims(),
-                    pred.dims()
-                ),
-            ));
-        }
-        let loss = (pred - teacher_tokens)?.sqr()?.mean_all()?;
+        let loss = token_loss(student, obs, teacher_tokens)?;
         self.opt.step(&loss.backward()?)?;
         Ok(loss.to_scalar::<f32>()?)
     }

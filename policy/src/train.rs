@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::batch::Batch;
 use crate::checkpoint::{self, CheckpointPaths, TrainState};
-use crate::distill::{AlphaD, blend_targets};
+use crate::distill::{AlphaD, blend_targets, token_loss};
 use crate::error::{PolicyError, Result};
 use crate::flow_matching::{TimeSampling, draw_flow, masked_per_sample_loss};
 use crate::model::FlowModel;
@@ -324,31 +324,9 @@ impl Trainer {
             }
             None => (l_w.clone(), None, 0.0),
         };
-        let l_token = match teacher_tokens {
-            Some(target) => {
-                let pred = match self.model.tactile_token(&batch.obs)? {
-                    Some(p) if self.model.config().tactile_token => p,
-                    _ => {
-                        return Err(PolicyError::bad_input(
-                            "model",
-                            "no tactile-token head to fit",
-                        ));
-                    }
-                };
-                if pred.dims() != target.dims() {
-                    return Err(PolicyError::bad_input(
-                        "teacher_tokens",
-                        format!(
-                            "shape {:?}, the head predicts {:?}",
-                            target.dims(),
-                            pred.dims()
-                        ),
-                    ));
-                }
-                Some((pred - target)?.sqr()?.mean_all()?)
-            }
-            None => None,
-        };
+        let l_token = teacher_tokens
+            .map(|t| token_loss(&self.model, &batch.obs, t))
+            .transpose()?;
         let total = match &l_token {
             Some(l) => (total + l)?,
             None => total,
