@@ -141,8 +141,9 @@ pub struct DistillArgs {
     pub init_baseline: Option<PathBuf>,
     /// Give the student a head that predicts the teacher's tactile token (what its
     /// touch adds to the right arm's state token, W_T[:, 6:] f) from the student's
-    /// own inputs, fitted to the teacher's tokens during Stage 3: the paper's
-    /// "distilled tactile token". The student still reads no tactile map.
+    /// own features, fitted to the teacher's tokens alone (--token-steps) and then
+    /// beside the actions in each Stage 3 step: the paper's "distilled tactile
+    /// token". The student still reads no tactile map.
     #[arg(long)]
     pub tactile_token: bool,
     /// With --tactile-token: steps that fit the head alone (batches of 256) before
