@@ -1235,14 +1235,28 @@ pub fn distill(
     // held out: every 5th episode's samples (episodes 4, 9, 14, ...), by position in
     // the sample list
     let held_out: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
+    let pick =
+        |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
+    // which held-out frames are in contact (the pads' summed reading), once
+    let in_contact: Vec<bool> = match &teacher_tokens {
+        Some(_) => held_out
+            .iter()
+            .map(|&p| {
+                let (e, t) = set.samples[p];
+                set.episodes[e].tactile.as_ref().is_some_and(|maps| {
+                    maps[t].iter().flatten().flatten().sum::<f32>() > CONTACT_LOAD_N
+                })
+            })
+            .collect(),
+        None => vec![],
+    };
     let token_r2 = |model: &FlowModel| -> Result<Option<TokenR2>, DatasetError> {
         if teacher_tokens.is_none() {
             return Ok(None);
         }
         let (mut all, mut contact) = (vec![], vec![]);
-        for chunk in held_out.chunks(256) {
-            let addrs: Vec<(usize, usize)> = chunk.iter().map(|&p| set.samples[p]).collect();
-            let b = batch_of(&set, model.config(), &addrs)?;
+        for (chunk, touching) in held_out.chunks(256).zip(in_contact.chunks(256)) {
+            let b = batch_of(&set, model.config(), &pick(chunk))?;
             let pred = model.tactile_token(&b.obs).map_err(perr)?;
             let (Some(pred), Some(target)) = (pred, tokens_of(chunk)?) else {
                 return Ok(None);
@@ -1251,17 +1265,8 @@ pub fn distill(
                 t.to_vec2::<f32>()
                     .map_err(|e| DatasetError::Invalid(e.to_string()))
             };
-            for ((p, t), &a) in rows(pred)?.into_iter().zip(rows(target)?).zip(&addrs) {
-                let load: f32 = set
-                    .sample(&cfg, a)
-                    .obs
-                    .tactile
-                    .iter()
-                    .flatten()
-                    .flatten()
-                    .flatten()
-                    .sum();
-                if load > CONTACT_LOAD_N {
+            for ((p, t), &c) in rows(pred)?.into_iter().zip(rows(target)?).zip(touching) {
+                if c {
                     contact.push((p.clone(), t.clone()));
                 }
                 all.push((p, t));
@@ -1280,8 +1285,6 @@ pub fn distill(
         let step = (held_out.len() / 64).max(1);
         held_out.iter().step_by(step).take(64).copied().collect()
     };
-    let pick =
-        |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
     let pos_set = TrainSet {
         episodes: vec![],
         samples: train_pos.iter().map(|&p| (p, 0)).collect(),

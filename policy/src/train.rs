@@ -380,8 +380,7 @@ impl Trainer {
         teacher_actions: &Tensor,
         alpha_d: impl Into<AlphaD>,
     ) -> Result<StepStats> {
-        let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
-        self.train_step(&batch.with_actions(blended)?, None)
+        self.blended_step(batch, teacher_actions, alpha_d, None)
     }
 
     /// [`Self::distill_step`] for a student with a tactile-token head, which is
@@ -394,16 +393,23 @@ impl Trainer {
         alpha_d: impl Into<AlphaD>,
         teacher_tokens: &Tensor,
     ) -> Result<StepStats> {
+        self.blended_step(batch, teacher_actions, alpha_d, Some(teacher_tokens))
+    }
+
+    /// One step on Stage 3's blended targets, the token head fitted too when
+    /// `teacher_tokens` are given.
+    fn blended_step(
+        &mut self,
+        batch: &Batch,
+        teacher_actions: &Tensor,
+        alpha_d: impl Into<AlphaD>,
+        teacher_tokens: Option<&Tensor>,
+    ) -> Result<StepStats> {
         if batch.is_empty() {
             return Err(PolicyError::bad_input("batch", "no sample"));
         }
         let blended = blend_targets(&batch.actions, teacher_actions, alpha_d)?;
-        self.weighted_step(
-            &batch.with_actions(blended)?,
-            None,
-            0.0,
-            Some(teacher_tokens),
-        )
+        self.weighted_step(&batch.with_actions(blended)?, None, 0.0, teacher_tokens)
     }
 
     /// Multiplies the learning rate of every parameter whose name starts with
