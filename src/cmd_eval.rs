@@ -40,6 +40,15 @@ pub struct EvalArgs {
     /// exp(-M i), i = 0 the oldest (0: a plain mean). Needs --action-steps k < K.
     #[arg(long)]
     pub ensemble: Option<f32>,
+    /// async: ask for the next chunk when at most this share of a chunk is still
+    /// queued (LeRobot's `chunk_size_threshold`; 0 waits for an empty queue).
+    #[arg(long, default_value_t = 0.5)]
+    pub chunk_threshold: f64,
+    /// async: real-time chunking (Black et al. 2025): each request carries the queued
+    /// actions, checkpoint policies sample a chunk guided to continue them, and the
+    /// chunk replaces the queue instead of being averaged into it.
+    #[arg(long)]
+    pub rtc: bool,
     /// The tactile sensor the policies read: a TOML table of changes to the shipped
     /// one (assets/sensors/tactile_pad.toml), e.g. `gain = 0.77` for an aged FSR or
     /// `dead_taxels = [[0, 4, 4]]` (default: the shipped sensor, the datasets' own).
@@ -121,6 +130,8 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             latency_ms: a.latency_ms,
             action_steps: a.action_steps,
             ensemble: a.ensemble,
+            rtc: a.rtc,
+            threshold: a.chunk_threshold,
             sensor: a.sensor.as_deref().map(Sensor::from_file).transpose()?,
             ..LoopConfig::default()
         },

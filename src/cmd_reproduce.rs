@@ -10,7 +10,8 @@ use clap::Args;
 use haptic_eval::dataset::generate::{GenerateSpec, ScenarioCounts};
 use haptic_eval::dataset::{Dataset, generate, rewards};
 use haptic_eval::evaluate::{
-    self, EvalConfig, EvalReport, PolicySpec, RankSpread, kendall_tau_b, tau_b_spread,
+    self, EvalConfig, EvalReport, LoopConfig, Mode, PolicySpec, RankSpread, kendall_tau_b,
+    tau_b_spread,
 };
 use haptic_eval::reward::RewardConfig;
 use haptic_eval::training::{self, TrainOptions};
@@ -46,6 +47,28 @@ pub struct ReproduceArgs {
     /// Simulated inference latency of the policies (ms).
     #[arg(long, default_value_t = 100.0)]
     pub latency_ms: f64,
+    /// The async rows: real-time chunking (`eval --rtc`; default: LeRobot's merge, as
+    /// the paper ran).
+    #[arg(long)]
+    pub rtc: bool,
+    /// The async rows: ask for the next chunk with at most this share of a chunk
+    /// queued (`eval --chunk-threshold`; LeRobot's default 0.5).
+    #[arg(long, default_value_t = 0.5)]
+    pub chunk_threshold: f64,
+}
+
+/// The closed loop of the `mode` rows, checked (before any stage runs).
+fn loop_of(a: &ReproduceArgs, mode: &str) -> Result<LoopConfig> {
+    let mode: Mode = mode.parse()?;
+    let cfg = LoopConfig {
+        mode,
+        latency_ms: a.latency_ms,
+        rtc: a.rtc && mode == Mode::Async,
+        threshold: a.chunk_threshold,
+        ..LoopConfig::default()
+    };
+    cfg.validate()?;
+    Ok(cfg)
 }
 
 struct Scale {
@@ -186,6 +209,8 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    // a bad loop setting is refused before the dataset's and the models' minutes
+    let loops = [loop_of(a, "sync")?, loop_of(a, "async")?];
     let t0 = Instant::now();
     let out = &a.out;
     let data = out.join("dataset");
@@ -327,7 +352,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     };
     let tasks = ["jar", "waffles", "egg"];
     let mut reports = vec![];
-    for mode in ["sync", "async"] {
+    for (mode, loop_cfg) in ["sync", "async"].into_iter().zip(loops) {
         stage(
             &format!(
                 "evaluating baseline, teacher, student ({mode}, {} trials a task)",
@@ -338,8 +363,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         let mut cfg = EvalConfig::paper(specs(())?, a.seed + 1_000_000);
         cfg.trials = sc.trials;
         cfg.jobs = jobs;
-        cfg.loop_cfg.mode = mode.parse()?;
-        cfg.loop_cfg.latency_ms = a.latency_ms;
+        cfg.loop_cfg = loop_cfg;
         let pb = bar_of((3 * tasks.len() * sc.trials) as u64, "trials")?;
         let r = evaluate::run_with_progress(&cfg, &|_| pb.inc(1))?;
         pb.finish_and_clear();
@@ -350,7 +374,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     // 7. our tables beside the paper's
     let mut md = String::new();
     md.push_str(&format!(
-        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student: the teacher's weights without its tactile encoder, a tactile-token head fitted {} steps on the teacher's tokens and {} Stage 3 steps; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms.\n\n",
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student: the teacher's weights without its tactile encoder, a tactile-token head fitted {} steps on the teacher's tokens and {} Stage 3 steps; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms{}.\n\n",
         a.scale,
         a.seed,
         ds.info().total_episodes,
@@ -362,7 +386,8 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
         sc.steps,
         sc.distill_stride,
         sc.trials,
-        a.latency_ms
+        a.latency_ms,
+        async_setting(a)
     ));
     md.push_str("## Main results (sync)\n\nThe paper reports these as a bar chart without numbers (its Fig. of success rates), so only ours are listed.\n\n| Model | Jar | Waffles | Egg | Mean (%) |\n|---|---|---|---|---|\n");
     for (label, key) in [
@@ -443,6 +468,7 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     let json = serde_json::json!({
         "scale": a.scale,
         "seed": a.seed,
+        "async": {"rtc": a.rtc, "chunk_threshold": a.chunk_threshold},
         "main": main_rows,
         "ablation": ablation,
         "kendall_tau_b": tau,
@@ -459,6 +485,24 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     say!("{md}");
     stage(&format!("done: {}", out.join("reproduce.md").display()), t0);
     Ok(())
+}
+
+/// How the async rows ran, when not as the paper ran them (LeRobot's defaults).
+fn async_setting(a: &ReproduceArgs) -> String {
+    let mut parts = vec![];
+    if a.chunk_threshold != LoopConfig::default().threshold {
+        parts.push(format!(
+            "the next chunk asked with {} of a chunk queued",
+            a.chunk_threshold
+        ));
+    }
+    if a.rtc {
+        parts.push("real-time chunking".to_string());
+    }
+    if parts.is_empty() {
+        return String::new();
+    }
+    format!("; async rows: {}", parts.join(", "))
 }
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {

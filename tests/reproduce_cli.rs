@@ -114,6 +114,8 @@ fn reproduce_tiny_writes_every_report() {
     student_from_the_baseline(&out);
     tactile_token(&out);
     another_sensor(&out);
+    real_time_chunking(&out);
+    reproduce_async_settings(&out);
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -630,5 +632,86 @@ fn another_sensor(out: &std::path::Path) {
     assert!(
         !out.join("sensor-bad").exists(),
         "nothing written for a refused table"
+    );
+}
+
+/// `eval --mode async --rtc --chunk-threshold` from the command line: the report says
+/// so and `report.json` has `rtc` and `threshold` (the loop itself: eval/tests/evaluate.rs); the sync loop
+/// refuses the flag by name.
+fn real_time_chunking(out: &std::path::Path) {
+    let eval = |mode: &str, dir: &str| {
+        Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+            .args(["eval", "--scenario", "jar", "--trials", "1", "--policy"])
+            .arg(out.join("models/student.safetensors"))
+            .args(["--mode", mode, "--latency-ms", "100", "--rtc"])
+            .args(["--chunk-threshold", "0.3", "--out"])
+            .arg(out.join(dir))
+            .output()
+            .unwrap()
+    };
+    let o = eval("async", "rtc");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("rtc/report.md")).unwrap();
+    assert!(
+        md.contains(
+            "Async loop, inference latency 100 ms, next chunk asked with 0.3 of a chunk queued, real-time chunking"
+        ),
+        "{md}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("rtc/report.json")).unwrap()).unwrap();
+    assert_eq!(j["settings"]["loop"]["rtc"], true);
+    assert_eq!(j["settings"]["loop"]["threshold"], 0.3);
+    let o = eval("sync", "rtc-sync");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--rtc") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(
+        !out.join("rtc-sync").exists(),
+        "nothing written for a refused loop"
+    );
+}
+
+/// `reproduce --rtc --chunk-threshold`: the async rows run so (the sync ones as
+/// before) and the tables say so; a bad value is refused before any stage runs.
+fn reproduce_async_settings(out: &std::path::Path) {
+    let reproduce = |dir: &str, extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
+            .args(["reproduce", "--scale", "tiny", "--out"])
+            .arg(out.join(dir))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = reproduce("repro-bad", &["--chunk-threshold", "2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--chunk-threshold 2") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(!out.join("repro-bad").exists(), "nothing written");
+    let o = reproduce("repro-rtc", &["--rtc", "--chunk-threshold", "0.3"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("repro-rtc/reproduce.md")).unwrap();
+    assert!(
+        md.contains(
+            "latency 100 ms; async rows: the next chunk asked with 0.3 of a chunk queued, real-time chunking."
+        ),
+        "{md}"
+    );
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(out.join("repro-rtc").join(f)).unwrap()).unwrap()
+    };
+    assert_eq!(json("reproduce.json")["async"]["rtc"], true);
+    let a = json("eval-async/report.json");
+    assert_eq!(a["settings"]["loop"]["rtc"], true);
+    assert_eq!(a["settings"]["loop"]["threshold"], 0.3);
+    let s = json("eval-sync/report.json");
+    assert!(
+        s["settings"]["loop"].get("rtc").is_none(),
+        "{}",
+        s["settings"]
     );
 }

@@ -1,7 +1,7 @@
 //! Closed-loop evaluation through `haptic_eval::evaluate::run`: the expert scores on
 //! the paper's criteria, broken policies fail as "invalid action" without stopping
 //! the run, inputs are enforced, the sync and async loops do what their documentation
-//! says, gates fail, and the reports are the same bit for bit with 1 or 2 jobs.
+//! says (real-time chunking included), gates fail, and the reports are the same bit for bit with 1 or 2 jobs.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,8 +11,8 @@ use haptic_eval::evaluate::{
     self, EvalConfig, FailureKind, Gate, LoopConfig, Mode, PolicyMaker, PolicySpec, report,
 };
 use haptic_policy::{
-    ActionChunk, BIMANUAL_DOF, FlowModel, HoldPolicy, InputSpec, ModelConfig, ObsMode, Observation,
-    Policy, PolicyKind, Result as PolicyResult,
+    ActionChunk, BIMANUAL_DOF, ChunkPrefix, FlowModel, HoldPolicy, InputSpec, ModelConfig, ObsMode,
+    Observation, Policy, PolicyKind, Result as PolicyResult,
 };
 
 fn tmp(name: &str) -> PathBuf {
@@ -287,12 +287,36 @@ impl Policy for Counter {
             actions: a.repeat(10),
         })
     }
+    fn continues_prefix(&self) -> bool {
+        true
+    }
+    /// Marks the chunk with what it was handed: right shoulder lift = the prefix's
+    /// steps, elbow flex = its delay, wrist flex = its first step's shoulder pan.
+    fn act_continuing(
+        &mut self,
+        obs: &Observation,
+        prefix: &ChunkPrefix,
+    ) -> PolicyResult<ActionChunk> {
+        let mut c = self.act(obs)?;
+        for step in c.actions.chunks_mut(BIMANUAL_DOF) {
+            step[7] = prefix.steps() as f32;
+            step[8] = prefix.delay as f32;
+            step[9] = prefix.actions[6];
+        }
+        Ok(c)
+    }
     fn reset(&mut self) {
         self.calls = 0;
     }
 }
 
 fn counter_run(jar: &str, loop_cfg: LoopConfig) -> (usize, Vec<f32>) {
+    let (chunks, actions) = counter_actions(jar, loop_cfg);
+    (chunks, actions.iter().map(|a| a[6]).collect())
+}
+
+/// The counter's trial: chunks asked, and every executed action.
+fn counter_actions(jar: &str, loop_cfg: LoopConfig) -> (usize, Vec<[f32; BIMANUAL_DOF]>) {
     let spec = PolicySpec::custom(
         "counter",
         PolicyMaker::new(
@@ -305,8 +329,10 @@ fn counter_run(jar: &str, loop_cfg: LoopConfig) -> (usize, Vec<f32>) {
     cfg.keep_records = true;
     let rep = evaluate::run(&cfg).unwrap();
     let rec = rep.records[0].as_ref().unwrap();
-    let pan = rec.frames.iter().map(|f| f.action[6]).collect();
-    (rep.trials[0].chunks, pan)
+    (
+        rep.trials[0].chunks,
+        rec.frames.iter().map(|f| f.action).collect(),
+    )
 }
 
 #[test]
@@ -365,6 +391,116 @@ fn sync_and_async_loops_request_skip_and_merge_as_documented() {
         "{pan:?}"
     );
     assert!(near(pan[8], 7.0) && near(pan[9], 7.0), "{pan:?}");
+    // async, threshold 0.2: a request whenever 2 actions are left (ticks 0, 8, 16, 24)
+    let (chunks, pan) = counter_run(
+        &jar,
+        LoopConfig {
+            mode: Mode::Async,
+            threshold: 0.2,
+            ..LoopConfig::default()
+        },
+    );
+    assert_eq!(chunks, 4, "{pan:?}");
+    assert!(near(pan[7], 0.0) && near(pan[8], 7.0), "{pan:?}");
+    let e = LoopConfig {
+        mode: Mode::Async,
+        threshold: 1.5,
+        ..LoopConfig::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--chunk-threshold 1.5"), "{e}");
+}
+
+#[test]
+fn real_time_chunking_hands_the_queue_over_and_replaces_it() {
+    let dir = tmp("rtc");
+    let jar = short_scenario(&dir, "jar", 0.99); // 30 ticks
+    let near = |a: f32, b: f32| (a - b).abs() < 1e-3;
+    let rtc = LoopConfig {
+        mode: Mode::Async,
+        latency_ms: 100.0,
+        rtc: true,
+        ..LoopConfig::default()
+    };
+    let (chunks, a) = counter_actions(&jar, rtc.clone());
+    // as without RTC the requests go out at ticks 0, 5, 10, ...; chunk 0 had no queue
+    // to continue (plain act: the lift is the state's)
+    assert_eq!(chunks, 6, "{a:?}");
+    assert!(near(a[3][6], 0.0) && !near(a[3][7], 5.0), "{a:?}");
+    // the chunk asked at tick 5 was handed the 5 queued actions (pan 0) and the
+    // 3-tick delay, and from tick 8 on it replaces the queue: pan 10, not 0.3 · 0 +
+    // 0.7 · 10 = 7 as LeRobot's merge
+    let step = a[8];
+    assert!(near(step[6], 10.0), "{step:?}");
+    assert!(
+        near(step[7], 5.0) && near(step[8], 3.0) && near(step[9], 0.0),
+        "{step:?}"
+    );
+    assert!(near(a[13][6], 20.0) && near(a[13][9], 10.0), "{a:?}");
+    // the same loop without RTC never calls act_continuing and merges
+    let (_, plain) = counter_actions(
+        &jar,
+        LoopConfig {
+            rtc: false,
+            ..rtc.clone()
+        },
+    );
+    assert!(
+        near(plain[8][6], 7.0) && !near(plain[8][7], 5.0),
+        "{plain:?}"
+    );
+    // a policy whose chunk ends in NaN: the queue holding it is not handed over (the
+    // policy would refuse it), and the trial ends when the NaN is due
+    struct NanTail;
+    impl Policy for NanTail {
+        fn inputs(&self) -> InputSpec {
+            InputSpec::default()
+        }
+        fn chunk_shape(&self) -> (usize, usize) {
+            (10, BIMANUAL_DOF)
+        }
+        fn act(&mut self, obs: &Observation) -> PolicyResult<ActionChunk> {
+            let mut actions = state(&obs.joint_state).repeat(10);
+            actions[7 * BIMANUAL_DOF + 6] = f32::NAN;
+            Ok(ActionChunk {
+                chunk_len: 10,
+                action_dim: BIMANUAL_DOF,
+                actions,
+            })
+        }
+        fn continues_prefix(&self) -> bool {
+            true
+        }
+        fn act_continuing(
+            &mut self,
+            obs: &Observation,
+            prefix: &ChunkPrefix,
+        ) -> PolicyResult<ActionChunk> {
+            assert!(prefix.actions.iter().all(|v| v.is_finite()));
+            self.act(obs)
+        }
+        fn reset(&mut self) {}
+    }
+    let spec = PolicySpec::custom(
+        "nan-tail",
+        PolicyMaker::new(None, Arc::new(|_| Ok(Box::new(NanTail) as Box<dyn Policy>))),
+    );
+    let mut cfg = config(vec![spec], vec![jar.clone()], 1);
+    cfg.loop_cfg = rtc.clone();
+    let rep = evaluate::run(&cfg).unwrap();
+    let t = &rep.trials[0];
+    assert_eq!(t.failure, Some(FailureKind::InvalidAction), "{}", t.reason);
+    // RTC continues a queue: the sync loop has none, and refuses it by name
+    let e = LoopConfig {
+        rtc: true,
+        ..LoopConfig::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--rtc"), "{e}");
 }
 
 #[test]
@@ -446,7 +582,7 @@ fn same_seeds_give_the_same_reports_bit_for_bit_with_one_or_two_jobs() {
     let egg = short_scenario(&dir, "egg", 0.99);
     let spec = PolicySpec::parse(&format!("tiny={}", ckpt.display())).unwrap();
     assert_eq!(spec.label, "tiny");
-    let files = |jobs: usize, mode: Mode| -> Vec<(String, Vec<u8>)> {
+    let files = |jobs: usize, mode: Mode, rtc: bool| -> Vec<(String, Vec<u8>)> {
         let mut cfg = config(
             vec![spec.clone(), hold()],
             vec![jar.clone(), egg.clone()],
@@ -454,9 +590,13 @@ fn same_seeds_give_the_same_reports_bit_for_bit_with_one_or_two_jobs() {
         );
         cfg.jobs = jobs;
         cfg.loop_cfg.mode = mode;
+        cfg.loop_cfg.rtc = rtc;
         let rep = evaluate::run(&cfg).unwrap();
         assert!(rep.trials.iter().all(|t| t.chunks > 0));
-        let out = dir.join(format!("out-{jobs}-{mode:?}"));
+        let out = dir.join(format!(
+            "out-{jobs}-{mode:?}{}",
+            if rtc { "-rtc" } else { "" }
+        ));
         let mut v: Vec<_> = report::write_all(&rep, &[], &out)
             .unwrap()
             .into_iter()
@@ -468,13 +608,21 @@ fn same_seeds_give_the_same_reports_bit_for_bit_with_one_or_two_jobs() {
         v.sort();
         v
     };
-    for mode in [Mode::Sync, Mode::Async] {
-        let one = files(1, mode);
-        let two = files(2, mode);
+    // real-time chunking's guided sampling (a backward pass per step) included
+    for (mode, rtc) in [
+        (Mode::Sync, false),
+        (Mode::Async, false),
+        (Mode::Async, true),
+    ] {
+        let one = files(1, mode, rtc);
+        let two = files(2, mode, rtc);
         assert_eq!(one.len(), 6);
         for ((n1, b1), (n2, b2)) in one.iter().zip(&two) {
             assert_eq!(n1, n2);
-            assert!(b1 == b2, "{n1} differs between 1 and 2 jobs ({mode:?})");
+            assert!(
+                b1 == b2,
+                "{n1} differs between 1 and 2 jobs ({mode:?}, rtc {rtc})"
+            );
         }
     }
     let png = std::fs::read(dir.join("out-1-Sync").join(report::CHART_FILE)).unwrap();

@@ -2,7 +2,10 @@
 
 use std::path::Path;
 
-use candle_core::Tensor;
+use std::collections::HashMap;
+
+use candle_core::{DType, Tensor};
+use candle_nn::VarBuilder;
 
 use crate::batch::ObsTensors;
 use crate::checkpoint;
@@ -12,6 +15,7 @@ use crate::observation::{ActionChunk, InputSpec, Observation};
 use crate::params::ParamStore;
 use crate::policy::{Policy, check_inputs};
 use crate::rng::SeededRng;
+use crate::rtc::ChunkPrefix;
 
 /// Samples one chunk per call: noise from a seeded generator, `euler_steps` Euler
 /// steps, actions in raw units. Action values the task's DoF mask leaves out (the
@@ -31,6 +35,8 @@ pub struct FlowPolicy {
     noise_scale: f32,
     /// Joint state at the episode's first `act`, for the held (masked) values.
     held: Option<Vec<f32>>,
+    /// The model without gradient tracking (see [`FlowPolicy::frozen`]).
+    frozen: Option<FlowModel>,
 }
 
 impl FlowPolicy {
@@ -46,7 +52,28 @@ impl FlowPolicy {
             euler_steps,
             noise_scale,
             held: None,
+            frozen: None,
         }
+    }
+
+    /// The model over untracked views of the same weights, for guided sampling:
+    /// its backward pass then stops at the chunk instead of also computing every
+    /// weight's gradient. Built on first use; shares the weights' storage.
+    fn frozen(&mut self) -> Result<&FlowModel> {
+        let model = match self.frozen.take() {
+            Some(m) => m,
+            None => {
+                let tensors: HashMap<String, Tensor> = self
+                    ._params
+                    .vars()
+                    .into_iter()
+                    .map(|(name, v)| (name, v.as_tensor().detach()))
+                    .collect();
+                let vb = VarBuilder::from_tensors(tensors, DType::F32, self.model.device());
+                FlowModel::new(self.model.config(), vb)?
+            }
+        };
+        Ok(self.frozen.insert(model))
     }
 
     /// Loads a checkpoint folder (`model.safetensors` + `model.json`).
@@ -75,6 +102,44 @@ impl FlowPolicy {
         Ok(())
     }
 
+    /// One chunk, guided to continue `prefix` when it holds any step (see the type's
+    /// documentation for the held values).
+    fn chunk(&mut self, obs: &Observation, prefix: Option<&ChunkPrefix>) -> Result<ActionChunk> {
+        check_inputs(self.inputs(), obs)?;
+        let cfg = self.model.config();
+        let t = ObsTensors::from_observations(&[obs], cfg, self.model.device())?;
+        let n = cfg.chunk_values();
+        let x0 = cfg.scaled_noise(&mut self.rng, n, self.noise_scale);
+        let noise = Tensor::from_vec(x0, (1, n), self.model.device())?;
+        let mask = cfg.tasks[obs.task_index].dof_mask.clone();
+        let steps = self.euler_steps;
+        let chunk = match prefix {
+            Some(p) if p.steps() > 0 => {
+                let model = self.frozen()?;
+                let guide = model.guide(p, &t.state, &mask)?;
+                model.sample_guided(&t, &noise, steps, Some(&guide))?
+            }
+            _ => self.model.sample(&t, &noise, steps)?,
+        };
+        let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
+        let cfg = self.model.config();
+        if obs.joint_state.len() == cfg.action_dim {
+            let held = self.held.get_or_insert_with(|| obs.joint_state.clone());
+            for step in actions.chunks_mut(cfg.action_dim) {
+                for ((a, &m), &q) in step.iter_mut().zip(&mask).zip(held.iter()) {
+                    if m == 0.0 {
+                        *a = q;
+                    }
+                }
+            }
+        }
+        Ok(ActionChunk {
+            chunk_len: cfg.chunk_len,
+            action_dim: cfg.action_dim,
+            actions,
+        })
+    }
+
     /// Sets the noise seed (takes effect now and at every reset).
     pub fn set_seed(&mut self, seed: u64) {
         self.seed = seed;
@@ -93,30 +158,17 @@ impl Policy for FlowPolicy {
     }
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk> {
-        check_inputs(self.inputs(), obs)?;
-        let cfg = self.model.config();
-        let t = ObsTensors::from_observations(&[obs], cfg, self.model.device())?;
-        let n = cfg.chunk_values();
-        let x0 = cfg.scaled_noise(&mut self.rng, n, self.noise_scale);
-        let noise = Tensor::from_vec(x0, (1, n), self.model.device())?;
-        let chunk = self.model.sample(&t, &noise, self.euler_steps)?;
-        let mut actions = chunk.flatten_all()?.to_vec1::<f32>()?;
-        let mask = &cfg.tasks[obs.task_index].dof_mask;
-        if obs.joint_state.len() == cfg.action_dim {
-            let held = self.held.get_or_insert_with(|| obs.joint_state.clone());
-            for step in actions.chunks_mut(cfg.action_dim) {
-                for ((a, &m), &q) in step.iter_mut().zip(mask).zip(held.iter()) {
-                    if m == 0.0 {
-                        *a = q;
-                    }
-                }
-            }
-        }
-        Ok(ActionChunk {
-            chunk_len: cfg.chunk_len,
-            action_dim: cfg.action_dim,
-            actions,
-        })
+        self.chunk(obs, None)
+    }
+
+    fn continues_prefix(&self) -> bool {
+        true
+    }
+
+    /// Samples the chunk guided to continue `prefix` (real-time chunking): same
+    /// noise draw as [`Policy::act`], so an empty prefix gives `act`'s chunk.
+    fn act_continuing(&mut self, obs: &Observation, prefix: &ChunkPrefix) -> Result<ActionChunk> {
+        self.chunk(obs, Some(prefix))
     }
 
     fn reset(&mut self) {

@@ -12,6 +12,8 @@
 //!   SA-RWFM teacher (Algorithm 1, [`sarwfm`]) and the distilled student
 //!   ([`distill`]); checkpoints ([`checkpoint`]); a loss CSV ([`LossCsv`]);
 //! * [`FlowPolicy`] — a model behind the [`Policy`] trait; [`HoldPolicy`] — a dummy;
+//! * [`rtc`] — real-time chunking: a chunk sampled to continue the actions still
+//!   queued ([`Policy::act_continuing`]);
 //! * [`mod@bench`] — inference timing.
 //!
 //! Data path: `Sample`s → [`Batch::from_samples`] → `Trainer::*_step` →
@@ -38,6 +40,7 @@ pub mod optim;
 pub mod params;
 pub mod policy;
 pub mod rng;
+pub mod rtc;
 pub mod sarwfm;
 pub mod train;
 
@@ -57,5 +60,6 @@ pub use optim::{AdamW, AdamWConfig};
 pub use params::ParamStore;
 pub use policy::{HoldPolicy, Policy};
 pub use rng::SeededRng;
+pub use rtc::ChunkPrefix;
 pub use sarwfm::{RewardScores, RwfmConfig, SampleWeights};
 pub use train::{StepStats, TrainConfig, Trainer};

@@ -2,6 +2,7 @@
 
 use crate::error::{PolicyError, Result};
 use crate::observation::{ActionChunk, InputSpec, Observation};
+use crate::rtc::ChunkPrefix;
 
 /// A policy: observations in, action chunks out. It may run on the twin or on the
 /// real robot; nothing here knows which.
@@ -15,6 +16,21 @@ pub trait Policy {
     /// The next action chunk (`chunk_len × action_dim`, degrees, gripper 0..100)
     /// for an observation. Errors name a missing or misshapen input.
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk>;
+
+    /// Whether [`Policy::act_continuing`] continues its prefix (default: no, and a
+    /// closed loop then merges this policy's chunks as it would without real-time
+    /// chunking).
+    fn continues_prefix(&self) -> bool {
+        false
+    }
+
+    /// The next chunk when the robot is still executing `prefix` (real-time chunking,
+    /// [`crate::rtc`]): the chunk should continue it. Policies that cannot inpaint
+    /// answer as [`Policy::act`] does (the default).
+    fn act_continuing(&mut self, obs: &Observation, prefix: &ChunkPrefix) -> Result<ActionChunk> {
+        let _ = prefix;
+        self.act(obs)
+    }
 
     /// Forgets per-episode state; call before each episode.
     fn reset(&mut self);

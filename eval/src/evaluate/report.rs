@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{EvalReport, FailureKind, Gate, chart};
+use super::{EvalReport, FailureKind, Gate, LoopConfig, Mode, chart};
 use crate::dataset::write_atomic;
 use crate::error::{EvalError, Result};
 
@@ -64,10 +64,15 @@ pub fn markdown(r: &EvalReport) -> String {
                 format!(", a chunk every {n} steps, overlapping chunks ensembled (decay {m})"),
             (Some(n), None) => format!(", {n} steps executed per chunk"),
             _ => String::new(),
-        } + &l
-            .sensor
-            .as_ref()
-            .map_or(String::new(), |s| format!(", {}", s.describe()))
+        } + &match l.mode {
+            Mode::Async if l.threshold != LoopConfig::default().threshold => {
+                format!(", next chunk asked with {} of a chunk queued", l.threshold)
+            }
+            _ => String::new(),
+        } + if l.rtc { ", real-time chunking" } else { "" }
+            + &l.sensor
+                .as_ref()
+                .map_or(String::new(), |s| format!(", {}", s.describe()))
     );
     let _ = writeln!(s, "## Per task\n");
     let kinds: Vec<&str> = FailureKind::ALL.iter().map(|k| k.name()).collect();

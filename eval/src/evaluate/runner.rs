@@ -18,7 +18,11 @@
 //! tick `t_obs + i`: steps for ticks that already went by are skipped, steps that
 //! overlap queued actions are merged `old_weight · old + (1 − old_weight) · new`
 //! (0.3 / 0.7 as LeRobot's weighted average), the rest are appended. An empty queue
-//! holds the last targets.
+//! holds the last targets. With real-time chunking (`rtc`, Black et al. 2025; LeRobot
+//! has it for SmolVLA) the request carries the queue as the chunk's prefix, the
+//! policy samples a chunk that continues it (`haptic_policy::rtc`), and the arrived
+//! chunk replaces the queue from the tick it arrives at instead of being averaged
+//! into it. Policies that cannot continue a prefix (remote ones) keep LeRobot's merge.
 //!
 //! Both modes: actions are LeRobot units. A non-finite value, or one more than
 //! [`RANGE_TOLERANCE`] of the joint's span outside its servo range, ends the trial
@@ -103,6 +107,9 @@ pub struct LoopConfig {
     /// with m = 0 or 0.5 scored 20-26 and 18-24 of 60 against whole chunks' 25 and 30
     /// (policy/README.md, session 13).
     pub ensemble: Option<f32>,
+    /// async: real-time chunking (see the module documentation).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub rtc: bool,
 }
 
 impl Default for LoopConfig {
@@ -115,6 +122,7 @@ impl Default for LoopConfig {
             old_weight: 0.3,
             sensor: None,
             ensemble: None,
+            rtc: false,
         }
     }
 }
@@ -133,7 +141,7 @@ impl LoopConfig {
         }
         if !(0.0..=1.0).contains(&self.threshold) {
             return Err(EvalError::Invalid(format!(
-                "async threshold {}: must be in 0..1",
+                "--chunk-threshold {}: must be in 0..1 (a share of the chunk)",
                 self.threshold
             )));
         }
@@ -154,6 +162,12 @@ impl LoopConfig {
                         .into(),
                 ));
             }
+        }
+        if self.rtc && self.mode != Mode::Async {
+            return Err(EvalError::Invalid(
+                "--rtc is for the async loop (sync waits for each chunk: nothing to continue)"
+                    .into(),
+            ));
         }
         if !(0.0..=1.0).contains(&self.old_weight) {
             return Err(EvalError::Invalid(format!(
@@ -410,6 +424,8 @@ struct Loop<'a> {
     /// Temporal ensembling: the chunks that still cover coming ticks, oldest first,
     /// each with the tick its first step was executed at.
     kept: VecDeque<(usize, Vec<[f32; BIMANUAL_DOF]>)>,
+    /// Real-time chunking: asked for and the policy can continue a prefix.
+    rtc: bool,
     /// Targets held when the queue is empty (LeRobot units).
     last: [f32; BIMANUAL_DOF],
     chunks: usize,
@@ -428,7 +444,23 @@ impl Loop<'_> {
             .ep
             .observation(self.inputs, self.plan.task_index, self.rig.as_mut())?;
         let t_act = Instant::now();
-        let answer = self.policy.act(&obs);
+        // a non-finite queued action ends the trial when it is executed (`invalid
+        // action`); it is not handed to the policy as something to continue
+        let queued = (self.rtc && !self.queue.is_empty())
+            .then(|| self.queue.iter().flatten().copied().collect::<Vec<f32>>())
+            .filter(|a| a.iter().all(|v| v.is_finite()));
+        let answer = match queued {
+            Some(actions) => {
+                let prefix = haptic_policy::ChunkPrefix {
+                    actions,
+                    action_dim: BIMANUAL_DOF,
+                    delay: latency,
+                    max_guidance: haptic_policy::rtc::MAX_GUIDANCE,
+                };
+                self.policy.act_continuing(&obs, &prefix)
+            }
+            None => self.policy.act(&obs),
+        };
         self.round_trips.push(t_act.elapsed().as_secs_f64() * 1e3);
         let chunk = match answer {
             Ok(c) => c,
@@ -487,6 +519,10 @@ impl Loop<'_> {
                             .collect();
                     }
                 }
+            }
+            Mode::Async if self.rtc => {
+                let skip = tick.saturating_sub(p.obs_tick);
+                self.queue = p.actions.into_iter().skip(skip).collect();
             }
             Mode::Async => {
                 let w = cfg.old_weight;
@@ -612,6 +648,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
     );
     let start = ep.task_object().pos;
     let setup_s = t0.elapsed().as_secs_f64();
+    let rtc = plan.loop_cfg.rtc && policy.continues_prefix();
     let mut lp = Loop {
         ep,
         policy,
@@ -622,6 +659,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
         queue: VecDeque::new(),
         pending: None,
         kept: VecDeque::new(),
+        rtc,
         last,
         chunks: 0,
         clamped: 0,

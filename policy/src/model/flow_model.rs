@@ -1,6 +1,6 @@
 //! The flow-matching policy network: encoders → context → velocity network.
 
-use candle_core::{Device, Module, Tensor};
+use candle_core::{Device, Module, Tensor, Var};
 use candle_nn::{Embedding, Linear, VarBuilder};
 
 use super::layers::{Mlp2, linear_zero, time_embedding};
@@ -15,6 +15,7 @@ use crate::config::{ModelConfig, ObsMode};
 use crate::error::{PolicyError, Result};
 use crate::observation::InputSpec;
 use crate::params::ParamStore;
+use crate::rtc::{ChunkPrefix, Guide};
 
 /// Parameter-name prefix of the tactile encoder (the tensors Stage 2 leaves out).
 pub const TACTILE_PREFIX: &str = "tactile_encoder.";
@@ -416,6 +417,19 @@ impl FlowModel {
     /// the state is added back) to the demonstrations' `[action_min, action_max]`,
     /// so no out-of-range command can come out.
     pub fn sample(&self, obs: &ObsTensors, noise: &Tensor, steps: usize) -> Result<Tensor> {
+        self.sample_guided(obs, noise, steps, None)
+    }
+
+    /// [`FlowModel::sample`], each velocity guided towards `guide`'s queued actions
+    /// when there is one (real-time chunking, [`crate::rtc`]). Guidance needs one
+    /// backward pass through the velocity network per Euler step.
+    pub fn sample_guided(
+        &self,
+        obs: &ObsTensors,
+        noise: &Tensor,
+        steps: usize,
+        guide: Option<&Guide>,
+    ) -> Result<Tensor> {
         if steps == 0 {
             return Err(PolicyError::bad_input("steps", "at least one Euler step"));
         }
@@ -427,14 +441,44 @@ impl FlowModel {
                 format!("shape {:?}, expected [{b}, {}]", noise.dims(), k * a),
             ));
         }
+        if let Some(g) = guide
+            && (g.target.dims() != [b, k * a] || g.weights.dims() != [b, k * a])
+        {
+            return Err(PolicyError::bad_input(
+                "guide",
+                format!(
+                    "target {:?} and weights {:?}, expected [{b}, {}]",
+                    g.target.dims(),
+                    g.weights.dims(),
+                    k * a
+                ),
+            ));
+        }
         // sampling is never differentiated: detaching drops each step's graph, so
         // memory stays at one step's activations (the weights are tracked variables)
         let ctx = self.prepare(&self.context(obs)?.detach())?;
         let dt = 1.0 / steps as f64;
         let mut x = noise.detach();
         for i in 0..steps {
-            let t = vec![(i as f64 * dt) as f32; b];
-            let v = self.velocity(&ctx, &x, &t)?;
+            let tau = (i as f64 * dt) as f32;
+            let t = vec![tau; b];
+            let v = match guide {
+                None => self.velocity(&ctx, &x, &t)?,
+                Some(g) => {
+                    // Â¹ = x + (1 − τ) v; its vector–Jacobian product with the weighted
+                    // error (Y − Â¹) W is the gradient of Σ (error · Â¹), error held fixed
+                    let xv = Var::from_tensor(&x)?;
+                    let v = self.velocity(&ctx, xv.as_tensor(), &t)?;
+                    let clean = (xv.as_tensor() + (&v * (1.0 - f64::from(tau)))?)?;
+                    let err = ((&g.target - clean.detach())? * &g.weights)?.detach();
+                    let grads = (clean * err)?.sum_all()?.backward()?;
+                    let vjp = grads.get(xv.as_tensor()).ok_or_else(|| {
+                        PolicyError::bad_input("guide", "no gradient reached the chunk")
+                    })?;
+                    let w = f64::from(crate::rtc::guidance_weight(tau, g.max_guidance));
+                    (v.detach() + (vjp * w)?)?
+                }
+            };
             x = (x + (v * dt)?)?.detach();
         }
         let raw =
@@ -445,5 +489,41 @@ impl FlowModel {
         Ok(raw
             .broadcast_maximum(&self.action_lo.unsqueeze(1)?)?
             .broadcast_minimum(&self.action_hi.unsqueeze(1)?)?)
+    }
+
+    /// The guidance for one observation (`state` `[1, state_dim]`, raw units) that
+    /// continues `prefix`: its actions in the model's space, padded past its end with
+    /// its last step (weight 0 there), and [`crate::rtc::prefix_weights`] on the
+    /// values `dof_mask` keeps (the idle arm's are held by the policy anyway).
+    pub fn guide(&self, prefix: &ChunkPrefix, state: &Tensor, dof_mask: &[f32]) -> Result<Guide> {
+        let (k, a) = (self.cfg.chunk_len, self.cfg.action_dim);
+        prefix.validate(a)?;
+        let n = prefix.steps().min(k);
+        if n == 0 || dof_mask.len() != a {
+            return Err(PolicyError::bad_input(
+                "prefix",
+                format!(
+                    "{n} steps and a mask of {} values: nothing to continue",
+                    dof_mask.len()
+                ),
+            ));
+        }
+        let mut raw = prefix.actions[..n * a].to_vec();
+        let last = raw[(n - 1) * a..].to_vec();
+        for _ in n..k {
+            raw.extend_from_slice(&last);
+        }
+        let raw = Tensor::from_vec(raw, (1, k, a), &self.device)?;
+        let target = self.normalize_actions(&raw, state)?.reshape((1, k * a))?;
+        let steps = crate::rtc::prefix_weights(prefix.delay, n, k);
+        let weights: Vec<f32> = steps
+            .iter()
+            .flat_map(|w| dof_mask.iter().map(move |m| w * m))
+            .collect();
+        Ok(Guide {
+            target,
+            weights: Tensor::from_vec(weights, (1, k * a), &self.device)?,
+            max_guidance: prefix.max_guidance,
+        })
     }
 }

@@ -2,7 +2,7 @@
 
 use haptic_policy::*;
 
-use crate::common::{random_obs, tiny_cfg};
+use crate::common::{random_obs, randomize_output_layer, tiny_cfg};
 
 #[test]
 fn chunks_have_the_right_shape_and_idle_arms_hold_still() {
@@ -98,4 +98,85 @@ fn default_model_sizes_follow_the_paper_shapes() {
     assert_eq!(ps.var("state_proj.weight").unwrap().dims(), &[32, 6]);
     assert!(p.num_params() > ps.num_params());
     assert_eq!(t.euler_steps, 10);
+}
+
+/// Real-time chunking: a chunk sampled to continue queued actions lands on them where
+/// they are frozen, follows them less where their weight fades, and with no guidance
+/// is `act`'s chunk bit for bit.
+#[test]
+fn a_guided_chunk_continues_the_queued_actions() {
+    let mut cfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    cfg.chunk_len = 8;
+    let (model, params) = FlowModel::init(&cfg, 3).unwrap();
+    // the output layer starts at zero; random weights make the velocity depend on x_t,
+    // so the guidance's vector–Jacobian product goes through the network
+    randomize_output_layer(&params, 9, 0.05);
+    let mut policy = FlowPolicy::new(model, params, 5);
+    let mut obs = random_obs(&cfg, &mut SeededRng::new(1), cfg.task_index("jar").unwrap());
+    obs.tactile = None;
+    obs.images = None;
+    let free = policy.act(&obs).unwrap();
+    // the queue: 6 steps of the right arm 10° (gripper 10 units) off the free chunk
+    let queued: Vec<f32> = free.actions[..6 * 12]
+        .iter()
+        .enumerate()
+        .map(|(i, v)| if i % 12 >= 6 { v + 10.0 } else { *v })
+        .collect();
+    let prefix = ChunkPrefix {
+        actions: queued.clone(),
+        action_dim: 12,
+        delay: 2,
+        max_guidance: rtc::MAX_GUIDANCE,
+    };
+    let off = |c: &ActionChunk, step: usize| -> f32 {
+        (6..12)
+            .map(|j| (c.actions[step * 12 + j] - queued[step * 12 + j]).abs())
+            .fold(0.0, f32::max)
+    };
+    policy.reset();
+    let guided = policy.act_continuing(&obs, &prefix).unwrap();
+    for step in 0..2 {
+        assert!((off(&free, step) - 10.0).abs() < 1e-3);
+        assert!(
+            off(&guided, step) < 1.0,
+            "frozen step {step}: {}",
+            off(&guided, step)
+        );
+    }
+    // the weight fades over steps 2..6: the last queued step is followed least
+    assert!(
+        off(&guided, 5) > off(&guided, 2),
+        "{} {}",
+        off(&guided, 5),
+        off(&guided, 2)
+    );
+    // the idle left arm is held as without guidance
+    for step in guided.steps() {
+        assert_eq!(&step[..6], &obs.joint_state[..6]);
+    }
+    // no guidance: act's chunk, bit for bit (same noise after the reset)
+    policy.reset();
+    let unguided = policy
+        .act_continuing(
+            &obs,
+            &ChunkPrefix {
+                max_guidance: 0.0,
+                ..prefix.clone()
+            },
+        )
+        .unwrap();
+    assert_eq!(unguided, free);
+    // a prefix of the wrong width is named
+    policy.reset();
+    let err = policy
+        .act_continuing(
+            &obs,
+            &ChunkPrefix {
+                action_dim: 6,
+                ..prefix
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("prefix.actions"), "{err}");
 }
