@@ -49,6 +49,11 @@ pub struct EvalArgs {
     /// chunk replaces the queue instead of being averaged into it.
     #[arg(long)]
     pub rtc: bool,
+    /// async with --rtc: the clip on the guidance weight, β (the paper's 5; LeRobot's
+    /// RTCConfig calls it max_guidance_weight; 0 samples unguided, leaving only the
+    /// queue's replacement).
+    #[arg(long, default_value_t = haptic_policy::rtc::MAX_GUIDANCE)]
+    pub rtc_guidance: f32,
     /// The tactile sensor the policies read: a TOML table of changes to the shipped
     /// one (assets/sensors/tactile_pad.toml), e.g. `gain = 0.77` for an aged FSR or
     /// `dead_taxels = [[0, 4, 4]]` (default: the shipped sensor, the datasets' own).
@@ -131,6 +136,7 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             action_steps: a.action_steps,
             ensemble: a.ensemble,
             rtc: a.rtc,
+            rtc_guidance: a.rtc_guidance,
             threshold: a.chunk_threshold,
             sensor: a.sensor.as_deref().map(Sensor::from_file).transpose()?,
             ..LoopConfig::default()

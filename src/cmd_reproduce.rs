@@ -9,9 +9,11 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use haptic_eval::dataset::generate::{GenerateSpec, ScenarioCounts};
 use haptic_eval::dataset::{Dataset, generate, rewards};
+use haptic_eval::evaluate::chart::{Bar, Bars, draw_bars};
+use haptic_eval::evaluate::font::Canvas;
 use haptic_eval::evaluate::{
-    self, EvalConfig, EvalReport, LoopConfig, Mode, PolicySpec, RankSpread, kendall_tau_b,
-    tau_b_spread,
+    self, EvalConfig, EvalReport, LoopConfig, Mode, PolicySpec, RankSpread, Z_95, kendall_tau_b,
+    tau_b_spread, wilson,
 };
 use haptic_eval::reward::RewardConfig;
 use haptic_eval::training::{self, TrainOptions};
@@ -32,7 +34,7 @@ pub const PAPER_ABLATION: [(&str, [u32; 3], f64); 4] = [
 /// `haptic-twin reproduce`.
 #[derive(Args)]
 pub struct ReproduceArgs {
-    /// Output folder: dataset/, models/, eval-sync/, eval-async/, reproduce.md, reproduce.json.
+    /// Output folder: dataset/, models/, eval-sync/, eval-async/, reproduce.md, reproduce.json, ablation.png.
     #[arg(long)]
     pub out: PathBuf,
     /// tiny (minutes, for CI: 3 episodes a task, a few training steps, 2 trials) or
@@ -429,10 +431,15 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     }
     let tau = kendall_tau_b(&ours, &theirs);
     let (spread, paper_self) = tau_spreads(&rows, &theirs);
+    ablation_chart(&rows, tau)
+        .save_png(&out.join(ABLATION_CHART))
+        .with_context(|| format!("writing {}", out.join(ABLATION_CHART).display()))?;
+    md.push_str(&format!("\n![ours beside the paper]({ABLATION_CHART})\n"));
     md.push_str(&format!(
-        "\nRank agreement of the four rows' means with the paper's: Kendall τ-b = {tau:.3}. {}\n\nDistillation: {} samples; student vs teacher chunk MSE on held-out episodes {:.3} before Stage 3, {:.3} after; validation flow-matching loss {:.4}.\n\nReward: {} episodes, {} holding steps, {} slip steps.\n\nFull reports: `eval-sync/`, `eval-async/`. Wall time {:.0} s.\n",
+        "\nRank agreement of the four rows' means with the paper's: Kendall τ-b = {tau:.3}. {}\n\nDistillation: {} samples (teacher chunks sampled for {}); student vs teacher chunk MSE on held-out episodes {:.3} before Stage 3, {:.3} after; validation flow-matching loss {:.4}.\n\nReward: {} episodes, {} holding steps, {} slip steps.\n\nFull reports: `eval-sync/`, `eval-async/`. Wall time {:.0} s.\n",
         spread_text(&spread, &paper_self),
         distill.samples,
+        distill.targets,
         distill.val_mse_vs_teacher_before,
         distill.val_mse_vs_teacher_after,
         distill.val_fm_loss,
@@ -485,6 +492,42 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     say!("{md}");
     stage(&format!("done: {}", out.join("reproduce.md").display()), t0);
     Ok(())
+}
+
+/// The ablation's picture, beside `reproduce.md`.
+pub const ABLATION_CHART: &str = "ablation.png";
+
+/// The four ablation rows' means, ours beside the paper's, each over its row's trials
+/// (the paper's 60) with Wilson's 95 % interval; τ-b in the title.
+fn ablation_chart(rows: &[(&str, &EvalReport, &str); 4], tau: f64) -> Canvas {
+    let wilson_bar = |successes: usize, trials: usize| {
+        let rate = successes as f64 / trials.max(1) as f64;
+        Some(Bar {
+            rate,
+            ci: Some(wilson(successes, trials, Z_95)),
+        })
+    };
+    let values = rows
+        .iter()
+        .zip(PAPER_ABLATION)
+        .map(|((_, r, key), (_, p, _))| {
+            let (s, n) = r
+                .tasks
+                .iter()
+                .filter_map(|t| r.cell(key, t))
+                .fold((0, 0), |(s, n), c| (s + c.successes, n + c.trials));
+            let paper: u32 = p.iter().sum();
+            vec![wilson_bar(s, n), wilson_bar(paper as usize, 60)]
+        })
+        .collect();
+    draw_bars(&Bars {
+        title: format!(
+            "ABLATION OF TD: MEAN SUCCESS (%) OVER THE THREE TASKS, WILSON 95% CI; KENDALL TAU-B {tau:.2}"
+        ),
+        groups: rows.iter().map(|(label, _, _)| label.to_string()).collect(),
+        series: vec!["TWIN (OURS)".to_string(), "PAPER (REAL ROBOT)".to_string()],
+        values,
+    })
 }
 
 /// How the async rows ran, when not as the paper ran them (LeRobot's defaults).

@@ -341,11 +341,12 @@ pub fn run_distill(a: &DistillArgs) -> Result<()> {
     })?;
     pb.finish_and_clear();
     say!(
-        "{}: student, {} steps in {:.1} s; {} samples (teacher targets {} {}); copied {} tensors, sliced {:?}, skipped {} (tactile encoder)",
+        "{}: student, {} steps in {:.1} s; {} samples (teacher targets of {} {} {}); copied {} tensors, sliced {:?}, skipped {} (tactile encoder)",
         a.common.out.display(),
         trainer.step(),
         t0.elapsed().as_secs_f64(),
         report.samples,
+        report.targets,
         if report.targets_cached {
             "read from"
         } else {

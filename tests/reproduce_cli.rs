@@ -73,11 +73,35 @@ fn reproduce_tiny_writes_every_report() {
         md.contains("Kendall") && md.contains("w/ TD, async") && md.contains("Chance alone"),
         "{md}"
     );
+    // the ablation as a picture beside the table (four groups of two bars, each
+    // group as wide as its label)
+    assert!(md.contains("](ablation.png)"), "{md}");
+    let png = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(out.join("ablation.png")).unwrap(),
+    ))
+    .read_info()
+    .unwrap();
+    let (w, h) = (png.info().width, png.info().height);
+    assert!(w > 4 * 150 && h > 320, "{w} x {h}");
     // reproduce's student predicts the teacher's tactile token, fitted on its own
     // (no Stage 3), and the report says how well
     let student: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("models/student.json")).unwrap()).unwrap();
     assert_eq!(student["model"]["tactile_token"], true, "{student}");
+    // with no Stage 3 steps the teacher's chunks are sampled only for the held-out
+    // samples its chunk error is measured on
+    let d = &j["distill"];
+    let (rows, samples) = (
+        d["targets"].as_u64().unwrap(),
+        d["samples"].as_u64().unwrap(),
+    );
+    assert!(0 < rows && rows < samples, "{d}");
+    assert!(
+        d["val_mse_vs_teacher_after"]
+            .as_f64()
+            .is_some_and(f64::is_finite),
+        "{d}"
+    );
     let r2 = j["distill"]["val_token_after"]["r2"].as_f64();
     assert!(
         r2.is_some_and(|r| r.is_finite() && r <= 1.0),
@@ -636,19 +660,33 @@ fn another_sensor(out: &std::path::Path) {
 }
 
 /// `eval --mode async --rtc --chunk-threshold` from the command line: the report says
-/// so and `report.json` has `rtc` and `threshold` (the loop itself: eval/tests/evaluate.rs); the sync loop
-/// refuses the flag by name.
+/// so and `report.json` has `rtc` and `threshold` (the loop itself:
+/// eval/tests/evaluate.rs), and `rtc_guidance` where `--rtc-guidance` changed it; the
+/// sync loop refuses the flag by name.
 fn real_time_chunking(out: &std::path::Path) {
-    let eval = |mode: &str, dir: &str| {
+    let eval_with = |mode: &str, dir: &str, extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_haptic-twin"))
             .args(["eval", "--scenario", "jar", "--trials", "1", "--policy"])
             .arg(out.join("models/student.safetensors"))
             .args(["--mode", mode, "--latency-ms", "100", "--rtc"])
-            .args(["--chunk-threshold", "0.3", "--out"])
+            .args(["--chunk-threshold", "0.3"])
+            .args(extra)
+            .arg("--out")
             .arg(out.join(dir))
             .output()
             .unwrap()
     };
+    let eval = |mode: &str, dir: &str| eval_with(mode, dir, &[]);
+    let o = eval_with("async", "rtc-b0", &["--rtc-guidance", "0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("rtc-b0/report.md")).unwrap();
+    assert!(
+        md.contains("real-time chunking (guidance clipped at 0)"),
+        "{md}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("rtc-b0/report.json")).unwrap()).unwrap();
+    assert_eq!(j["settings"]["loop"]["rtc_guidance"], 0.0);
     let o = eval("async", "rtc");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("rtc/report.md")).unwrap();
@@ -662,6 +700,7 @@ fn real_time_chunking(out: &std::path::Path) {
         serde_json::from_slice(&std::fs::read(out.join("rtc/report.json")).unwrap()).unwrap();
     assert_eq!(j["settings"]["loop"]["rtc"], true);
     assert_eq!(j["settings"]["loop"]["threshold"], 0.3);
+    assert!(j["settings"]["loop"].get("rtc_guidance").is_none(), "{j}");
     let o = eval("sync", "rtc-sync");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -1007,8 +1007,10 @@ fn train_config(opts: &TrainOptions) -> TrainConfig {
 /// What distillation reports.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct DistillReport {
-    /// Samples with Stage 1 targets, and whether they came from the cache.
+    /// Samples read; those with Stage 1 targets (every sample, or without Stage 3
+    /// steps the validation samples), and whether they came from the cache.
     pub samples: usize,
+    pub targets: usize,
     pub targets_cached: bool,
     pub targets_path: PathBuf,
     /// Stage 2: tensors copied, sliced (W_S = W_T[:, :6]) and skipped (tactile encoder).
@@ -1102,9 +1104,10 @@ pub struct DistillProgress<'a> {
 }
 
 /// Tactile distillation (§III-B): Stage 1 teacher targets for every sample (cached
-/// beside `out`), Stage 2 student initialisation (from the teacher as the paper
-/// does, or with `init_baseline` from that baseline checkpoint's weights), Stage 3
-/// blended-target training (with `student.tactile_token`, the token head fitted to
+/// beside `out`; without Stage 3 steps only for the validation samples), Stage 2
+/// student initialisation (from the teacher as the paper does, or with
+/// `init_baseline` from that baseline checkpoint's weights), Stage 3 blended-target
+/// training (with `student.tactile_token`, the token head fitted to
 /// the teacher's tactile tokens in the same steps).
 pub fn distill(
     teacher_path: &Path,
@@ -1154,34 +1157,63 @@ pub fn distill(
     if n == 0 {
         return Err(DatasetError::Invalid("the datasets hold no frames".into()));
     }
-    // Stage 1: teacher targets for every sample, cached
+    // held out: every 5th episode's samples (episodes 4, 9, 14, ...), by position in
+    // the sample list
+    let held_out: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
+    let pick =
+        |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
+    // validation: 64 of the held-out samples, spread evenly
+    let val_pos: Vec<usize> = {
+        let step = (held_out.len() / 64).max(1);
+        held_out.iter().step_by(step).take(64).copied().collect()
+    };
+    // Stage 1: teacher targets, cached, for the samples read after it: every sample,
+    // or without Stage 3 steps only the validation samples its chunk error is
+    // measured on (a cache of every sample serves either)
+    let needed: Vec<u32> = if opts.steps == 0 {
+        val_pos.iter().map(|&p| p as u32).collect()
+    } else {
+        (0..n as u32).collect()
+    };
     let targets_path = CheckpointPaths::of(out)
         .config
         .with_extension("targets.safetensors");
     let cached = TeacherTargets::load(&targets_path, cfg.chunk_len, cfg.action_dim)
         .ok()
-        .filter(|t| t.len() == n);
+        .filter(|t| t.len() == n || t.sample_index() == needed.as_slice());
     let targets_cached = cached.is_some();
     let targets = match cached {
-        Some(t) => t,
+        Some(t) => Some(t),
+        None if needed.is_empty() => None,
         None => {
-            on_stage(&format!("stage 1: teacher targets for {n} samples"));
+            on_stage(&format!(
+                "stage 1: teacher targets for {} samples",
+                needed.len()
+            ));
             let mut rng = SeededRng::for_stream(opts.seed, "teacher-targets");
             let mut parts = vec![];
-            for (c, chunk) in set.samples.chunks(256).enumerate() {
-                let mut b = batch_of(&set, &cfg, chunk)?;
+            for chunk in needed.chunks(256) {
+                let pos: Vec<usize> = chunk.iter().map(|&p| p as usize).collect();
+                let mut b = batch_of(&set, &cfg, &pick(&pos))?;
                 // the teacher acts as deployed: asked for its reward target
                 b.obs.reward_score = None;
                 let t = teacher_targets(&tm, &b.obs, &mut rng).map_err(perr)?;
-                let ids: Vec<u32> = (c * 256..c * 256 + chunk.len()).map(|i| i as u32).collect();
-                parts.push((ids, t));
-                on_targets((c * 256 + chunk.len()).min(n), n);
+                parts.push((chunk.to_vec(), t));
+                on_targets(parts.iter().map(|(ids, _)| ids.len()).sum(), needed.len());
             }
             let t = TeacherTargets::from_batches(&parts).map_err(perr)?;
             CheckpointPaths::of(out).create_dir().map_err(perr)?;
             t.save(&targets_path).map_err(perr)?;
-            t
+            Some(t)
         }
+    };
+    let target_rows = targets.as_ref().map_or(0, TeacherTargets::len);
+    let targets_of = |pos: &[usize]| -> Result<candle_core::Tensor, DatasetError> {
+        let t = targets
+            .as_ref()
+            .ok_or_else(|| DatasetError::Invalid("no Stage 1 targets".into()))?;
+        t.select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
+            .map_err(perr)
     };
     // Stage 2: the student from the teacher
     let (sm, sp, init) = match from_baseline {
@@ -1232,11 +1264,6 @@ pub fn distill(
             .map_err(|e| DatasetError::Invalid(e.to_string()))?;
         Ok(Some(idx))
     };
-    // held out: every 5th episode's samples (episodes 4, 9, 14, ...), by position in
-    // the sample list
-    let held_out: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 == 4).collect();
-    let pick =
-        |pos: &[usize]| -> Vec<(usize, usize)> { pos.iter().map(|&p| set.samples[p]).collect() };
     // which held-out frames are in contact (the pads' summed reading), once
     let in_contact: Vec<bool> = match &teacher_tokens {
         Some(_) => held_out
@@ -1279,12 +1306,7 @@ pub fn distill(
             contact_r2: r2_of(&contact),
         }))
     };
-    // validation: 64 of the held-out samples, spread evenly
     let train_pos: Vec<usize> = (0..n).filter(|&p| set.samples[p].0 % 5 != 4).collect();
-    let val_pos: Vec<usize> = {
-        let step = (held_out.len() / 64).max(1);
-        held_out.iter().step_by(step).take(64).copied().collect()
-    };
     let pos_set = TrainSet {
         episodes: vec![],
         samples: train_pos.iter().map(|&p| (p, 0)).collect(),
@@ -1326,11 +1348,7 @@ pub fn distill(
     let val_targets = if val_pos.is_empty() {
         None
     } else {
-        Some(
-            targets
-                .select(&val_pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
-                .map_err(perr)?,
-        )
+        Some(targets_of(&val_pos)?)
     };
     let mse = |trainer: &Trainer| -> Result<f64, DatasetError> {
         let (Some(vb), Some(vt)) = (&val_batch, &val_targets) else {
@@ -1377,9 +1395,7 @@ pub fn distill(
             ..Augment::of(opts)
         };
         let b = noisy_batch_of(&set, &scfg, &pick(&pos), Some((aug, &mut rng)))?;
-        let ta = targets
-            .select(&pos.iter().map(|&p| p as u32).collect::<Vec<_>>())
-            .map_err(perr)?;
+        let ta = targets_of(&pos)?;
         let stats = match tokens_of(&pos)? {
             Some(tt) => trainer.distill_token_step(&b, &ta, alpha_d, &tt),
             None => trainer.distill_step(&b, &ta, alpha_d),
@@ -1408,6 +1424,7 @@ pub fn distill(
         trainer,
         DistillReport {
             samples: n,
+            targets: target_rows,
             targets_cached,
             targets_path,
             copied: init.copied.len(),

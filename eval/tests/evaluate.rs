@@ -291,7 +291,8 @@ impl Policy for Counter {
         true
     }
     /// Marks the chunk with what it was handed: right shoulder lift = the prefix's
-    /// steps, elbow flex = its delay, wrist flex = its first step's shoulder pan.
+    /// steps, elbow flex = its delay, wrist flex = its first step's shoulder pan,
+    /// wrist roll = its guidance clip.
     fn act_continuing(
         &mut self,
         obs: &Observation,
@@ -302,6 +303,7 @@ impl Policy for Counter {
             step[7] = prefix.steps() as f32;
             step[8] = prefix.delay as f32;
             step[9] = prefix.actions[6];
+            step[10] = prefix.max_guidance;
         }
         Ok(c)
     }
@@ -439,6 +441,16 @@ fn real_time_chunking_hands_the_queue_over_and_replaces_it() {
         "{step:?}"
     );
     assert!(near(a[13][6], 20.0) && near(a[13][9], 10.0), "{a:?}");
+    // the guidance clip is the paper's unless set
+    assert!(near(step[10], haptic_policy::rtc::MAX_GUIDANCE), "{step:?}");
+    let (_, b2) = counter_actions(
+        &jar,
+        LoopConfig {
+            rtc_guidance: 2.0,
+            ..rtc.clone()
+        },
+    );
+    assert!(near(b2[8][10], 2.0), "{:?}", b2[8]);
     // the same loop without RTC never calls act_continuing and merges
     let (_, plain) = counter_actions(
         &jar,
@@ -501,6 +513,23 @@ fn real_time_chunking_hands_the_queue_over_and_replaces_it() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("--rtc"), "{e}");
+    // a guidance clip that is no number, or one without RTC to use it
+    for (rtc, b, says) in [
+        (true, f32::NAN, "--rtc-guidance NaN"),
+        (true, -1.0, "--rtc-guidance -1"),
+        (false, 10.0, "needs --rtc"),
+    ] {
+        let e = LoopConfig {
+            mode: Mode::Async,
+            rtc,
+            rtc_guidance: b,
+            ..LoopConfig::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(says), "{e}");
+    }
 }
 
 #[test]

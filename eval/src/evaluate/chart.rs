@@ -1,6 +1,7 @@
-//! The success-rate bar chart, like the paper's figure: one group of bars per task
-//! (and the mean), one bar per model, each with its Wilson 95 % interval as an error
-//! bar and its percentage above; a legend of the models below.
+//! Success-rate bar charts, like the paper's figure: one group of bars per task (and
+//! the mean), one bar per model, each with its Wilson 95 % interval as an error bar
+//! and its percentage above; a legend of the models below. [`draw_bars`] draws any
+//! such grouped rates (`reproduce`'s ablation beside the paper's).
 
 use std::path::Path;
 
@@ -32,21 +33,92 @@ const BAR_W: usize = 26;
 const GROUP_GAP: usize = 40;
 const LEGEND_ROW: usize = 22;
 
-/// Draws the chart of `report`.
+/// A grouped bar chart of rates: one group of bars per label, one bar per series
+/// (its colour in the legend), each bar a rate in 0..1 with an optional interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bars {
+    /// Drawn above the plot (in the chart font's capitals).
+    pub title: String,
+    /// Group labels, left to right.
+    pub groups: Vec<String>,
+    /// Series names, the bars of a group in this order.
+    pub series: Vec<String>,
+    /// `values[group][series]`: the bar, or a gap.
+    pub values: Vec<Vec<Option<Bar>>>,
+}
+
+/// One bar of [`Bars`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bar {
+    /// Rate in 0..1 (clamped).
+    pub rate: f64,
+    /// An interval drawn as an error bar (e.g. Wilson's 95 %).
+    pub ci: Option<(f64, f64)>,
+}
+
+impl Bars {
+    /// The success rates of `report`: a group per task and the mean, a bar per policy
+    /// with its Wilson 95 % interval (the mean without one).
+    pub fn of_report(report: &EvalReport) -> Self {
+        let mut groups = report.tasks.clone();
+        groups.push("MEAN".to_string());
+        let values = groups
+            .iter()
+            .enumerate()
+            .map(|(g, _)| {
+                report
+                    .policies
+                    .iter()
+                    .enumerate()
+                    .map(|(m, policy)| match report.tasks.get(g) {
+                        Some(t) => report.cell(policy, t).map(|cell| Bar {
+                            rate: cell.rate,
+                            ci: Some((cell.wilson_lo, cell.wilson_hi)),
+                        }),
+                        None => Some(Bar {
+                            rate: report.means[m].rate,
+                            ci: None,
+                        }),
+                    })
+                    .collect()
+            })
+            .collect();
+        Self {
+            title: format!(
+                "SUCCESS RATE (%), {} TRIALS PER TASK, WILSON 95% CI",
+                report.settings.trials
+            ),
+            groups,
+            series: report.policies.clone(),
+            values,
+        }
+    }
+}
+
+/// Draws the chart of `report` ([`Bars::of_report`]).
 pub fn draw(report: &EvalReport) -> Canvas {
-    let models = report.policies.len().max(1);
-    let groups = report.tasks.len() + 1; // the tasks, then the mean
-    let group_w = models * BAR_W + GROUP_GAP;
-    let title = format!(
-        "SUCCESS RATE (%), {} TRIALS PER TASK, WILSON 95% CI",
-        report.settings.trials
-    );
+    draw_bars(&Bars::of_report(report))
+}
+
+/// Draws a grouped bar chart: y from 0 to 100 %, each bar's percentage above it.
+pub fn draw_bars(bars: &Bars) -> Canvas {
+    let models = bars.series.len().max(1);
+    let groups = bars.groups.len();
+    // wide enough for its bars and for its label
+    let label_w = bars
+        .groups
+        .iter()
+        .map(|g| text_width(g, 2))
+        .max()
+        .unwrap_or(0);
+    let group_w = (models * BAR_W + GROUP_GAP).max(label_w + 16);
+    let title = &bars.title;
     let legend_per_row = 3;
     let legend_rows = models.div_ceil(legend_per_row);
-    let width = (LEFT + groups * group_w + RIGHT).max(text_width(&title, 2) + 2 * LEFT);
+    let width = (LEFT + groups * group_w + RIGHT).max(text_width(title, 2) + 2 * LEFT);
     let height = TOP + PLOT_H + 40 + legend_rows * LEGEND_ROW + 16;
     let mut c = Canvas::new(width, height, WHITE);
-    c.text(LEFT, 18, &title, 2, BLACK);
+    c.text(LEFT, 18, title, 2, BLACK);
     let y_of = |rate: f64| -> usize {
         TOP + PLOT_H - (rate.clamp(0.0, 1.0) * PLOT_H as f64).round() as usize
     };
@@ -71,28 +143,21 @@ pub fn draw(report: &EvalReport) -> Canvas {
         TOP + PLOT_H + 2,
         BLACK,
     );
-    for g in 0..groups {
-        let x0 = LEFT + g * group_w + GROUP_GAP / 2;
-        let name = report
-            .tasks
-            .get(g)
-            .map_or("MEAN".to_string(), |t| t.clone());
-        let lw = text_width(&name, 2);
+    for (g, name) in bars.groups.iter().enumerate() {
+        let x0 = LEFT + g * group_w + (group_w - models * BAR_W) / 2;
+        let lw = text_width(name, 2);
         let centre = x0 + models * BAR_W / 2;
         c.text(
             centre.saturating_sub(lw / 2),
             TOP + PLOT_H + 10,
-            &name,
+            name,
             2,
             BLACK,
         );
-        for (m, policy) in report.policies.iter().enumerate() {
-            let (rate, ci) = match report.tasks.get(g) {
-                Some(t) => match report.cell(policy, t) {
-                    Some(cell) => (cell.rate, Some((cell.wilson_lo, cell.wilson_hi))),
-                    None => continue,
-                },
-                None => (report.means[m].rate, None),
+        let row = bars.values.get(g).map_or(&[][..], Vec::as_slice);
+        for (m, bar) in row.iter().enumerate().take(models) {
+            let Some(Bar { rate, ci }) = *bar else {
+                continue;
             };
             let bx = x0 + m * BAR_W;
             let colour = PALETTE[m % PALETTE.len()];
@@ -119,11 +184,11 @@ pub fn draw(report: &EvalReport) -> Canvas {
     // legend
     let ly = TOP + PLOT_H + 40;
     let col_w = (width - LEFT) / legend_per_row;
-    for (m, policy) in report.policies.iter().enumerate() {
+    for (m, name) in bars.series.iter().enumerate() {
         let x = LEFT + (m % legend_per_row) * col_w;
         let y = ly + (m / legend_per_row) * LEGEND_ROW;
         c.fill(x, y, x + 14, y + 14, PALETTE[m % PALETTE.len()]);
-        c.text(x + 20, y, policy, 2, BLACK);
+        c.text(x + 20, y, name, 2, BLACK);
     }
     c
 }
@@ -131,4 +196,46 @@ pub fn draw(report: &EvalReport) -> Canvas {
 /// Draws the chart and writes it as a PNG file (atomically).
 pub fn write_png(report: &EvalReport, path: &Path) -> Result<()> {
     draw(report).save_png(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rows of column `x` painted `colour`.
+    fn rows_of(c: &Canvas, x: usize, colour: [u8; 3]) -> Vec<usize> {
+        (0..c.height)
+            .filter(|&y| c.rgb[3 * (y * c.width + x)..][..3] == colour)
+            .collect()
+    }
+
+    #[test]
+    fn bars_stand_as_tall_as_their_rates_and_long_labels_widen_their_group() {
+        let bar = |rate| Some(Bar { rate, ci: None });
+        let chart = |label: &str| Bars {
+            title: "T".into(),
+            groups: vec![label.into(), "B".into()],
+            series: vec!["OURS".into(), "PAPER".into()],
+            values: vec![vec![bar(0.5), None], vec![bar(0.25), bar(1.0)]],
+        };
+        let c = draw_bars(&chart("A"));
+        let group_w = 2 * BAR_W + GROUP_GAP;
+        let mid = |g: usize, m: usize| LEFT + g * group_w + GROUP_GAP / 2 + m * BAR_W + BAR_W / 2;
+        // a bar's column is its colour from its rate's height down to the axis
+        let height = |g, m| rows_of(&c, mid(g, m), PALETTE[m]).len();
+        assert_eq!(height(0, 0), PLOT_H / 2);
+        assert_eq!(height(1, 0), PLOT_H / 4);
+        assert_eq!(height(1, 1), PLOT_H);
+        assert_eq!(height(0, 1), 0, "no value, no bar");
+        // a label wider than its bars widens every group
+        let long = "W/O TD, ASYNC";
+        let wide = draw_bars(&chart(long));
+        assert!(text_width(long, 2) + 16 > group_w);
+        assert_eq!(
+            wide.width,
+            LEFT + 2 * (text_width(long, 2) + 16) + RIGHT,
+            "two groups as wide as the label"
+        );
+        assert!(wide.width > c.width);
+    }
 }

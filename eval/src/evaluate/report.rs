@@ -69,10 +69,14 @@ pub fn markdown(r: &EvalReport) -> String {
                 format!(", next chunk asked with {} of a chunk queued", l.threshold)
             }
             _ => String::new(),
-        } + if l.rtc { ", real-time chunking" } else { "" }
-            + &l.sensor
-                .as_ref()
-                .map_or(String::new(), |s| format!(", {}", s.describe()))
+        } + &match (l.rtc, l.rtc_guidance) {
+            (false, _) => String::new(),
+            (true, b) if b == haptic_policy::rtc::MAX_GUIDANCE => ", real-time chunking".into(),
+            (true, b) => format!(", real-time chunking (guidance clipped at {b})"),
+        } + &l
+            .sensor
+            .as_ref()
+            .map_or(String::new(), |s| format!(", {}", s.describe()))
     );
     let _ = writeln!(s, "## Per task\n");
     let kinds: Vec<&str> = FailureKind::ALL.iter().map(|k| k.name()).collect();

@@ -110,6 +110,15 @@ pub struct LoopConfig {
     /// async: real-time chunking (see the module documentation).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub rtc: bool,
+    /// Real-time chunking's clip on the guidance weight, `β`
+    /// (`haptic_policy::rtc::MAX_GUIDANCE`, the paper's 5, by default; 0 samples
+    /// unguided, so that only the replacement of the queue is left).
+    #[serde(skip_serializing_if = "is_paper_guidance")]
+    pub rtc_guidance: f32,
+}
+
+fn is_paper_guidance(b: &f32) -> bool {
+    *b == haptic_policy::rtc::MAX_GUIDANCE
 }
 
 impl Default for LoopConfig {
@@ -123,6 +132,7 @@ impl Default for LoopConfig {
             sensor: None,
             ensemble: None,
             rtc: false,
+            rtc_guidance: haptic_policy::rtc::MAX_GUIDANCE,
         }
     }
 }
@@ -167,6 +177,17 @@ impl LoopConfig {
             return Err(EvalError::Invalid(
                 "--rtc is for the async loop (sync waits for each chunk: nothing to continue)"
                     .into(),
+            ));
+        }
+        if !(self.rtc_guidance >= 0.0) || !self.rtc_guidance.is_finite() {
+            return Err(EvalError::Invalid(format!(
+                "--rtc-guidance {}: must be a finite number >= 0",
+                self.rtc_guidance
+            )));
+        }
+        if !self.rtc && !is_paper_guidance(&self.rtc_guidance) {
+            return Err(EvalError::Invalid(
+                "--rtc-guidance sets real-time chunking's guidance: it needs --rtc".into(),
             ));
         }
         if !(0.0..=1.0).contains(&self.old_weight) {
@@ -455,7 +476,7 @@ impl Loop<'_> {
                     actions,
                     action_dim: BIMANUAL_DOF,
                     delay: latency,
-                    max_guidance: haptic_policy::rtc::MAX_GUIDANCE,
+                    max_guidance: self.plan.loop_cfg.rtc_guidance,
                 };
                 self.policy.act_continuing(&obs, &prefix)
             }
