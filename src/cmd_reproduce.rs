@@ -521,9 +521,8 @@ fn ablation_chart(rows: &[(&str, &EvalReport, &str); 4], tau: f64) -> Canvas {
         })
         .collect();
     draw_bars(&Bars {
-        title: format!(
-            "ABLATION OF TD: MEAN SUCCESS (%) OVER THE THREE TASKS, WILSON 95% CI; KENDALL TAU-B {tau:.2}"
-        ),
+        // no wider than the plot (48 characters; the font has no semicolon)
+        title: format!("TD ABLATION: MEAN %, 3 TASKS, 95% CI, TAU-B {tau:.2}"),
         groups: rows.iter().map(|(label, _, _)| label.to_string()).collect(),
         series: vec!["TWIN (OURS)".to_string(), "PAPER (REAL ROBOT)".to_string()],
         values,

@@ -74,7 +74,7 @@ fn reproduce_tiny_writes_every_report() {
         "{md}"
     );
     // the ablation as a picture beside the table (four groups of two bars, each
-    // group as wide as its label)
+    // group as wide as its label, the title no wider than the plot)
     assert!(md.contains("](ablation.png)"), "{md}");
     let png = png::Decoder::new(std::io::BufReader::new(
         std::fs::File::open(out.join("ablation.png")).unwrap(),
@@ -82,7 +82,7 @@ fn reproduce_tiny_writes_every_report() {
     .read_info()
     .unwrap();
     let (w, h) = (png.info().width, png.info().height);
-    assert!(w > 4 * 150 && h > 320, "{w} x {h}");
+    assert!(w > 4 * 150 && w < 900 && h > 320, "{w} x {h}");
     // reproduce's student predicts the teacher's tactile token, fitted on its own
     // (no Stage 3), and the report says how well
     let student: serde_json::Value =

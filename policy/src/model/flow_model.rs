@@ -463,7 +463,9 @@ impl FlowModel {
             let tau = (i as f64 * dt) as f32;
             let t = vec![tau; b];
             let v = match guide {
+                // a clip of 0 weighs the guidance 0 at every step: no backward pass
                 None => self.velocity(&ctx, &x, &t)?,
+                Some(g) if g.max_guidance == 0.0 => self.velocity(&ctx, &x, &t)?,
                 Some(g) => {
                     // Â¹ = x + (1 − τ) v; its vector–Jacobian product with the weighted
                     // error (Y − Â¹) W is the gradient of Σ (error · Â¹), error held fixed
