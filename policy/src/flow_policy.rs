@@ -27,7 +27,8 @@ use crate::rtc::ChunkPrefix;
 #[derive(Debug)]
 pub struct FlowPolicy {
     model: FlowModel,
-    _params: ParamStore,
+    /// The model's weights (the frozen view is built over them).
+    params: ParamStore,
     seed: u64,
     rng: SeededRng,
     euler_steps: usize,
@@ -46,7 +47,7 @@ impl FlowPolicy {
         let noise_scale = model.config().noise_scale;
         Self {
             model,
-            _params: params,
+            params,
             seed,
             rng: SeededRng::new(seed),
             euler_steps,
@@ -64,7 +65,7 @@ impl FlowPolicy {
             Some(m) => m,
             None => {
                 let tensors: HashMap<String, Tensor> = self
-                    ._params
+                    .params
                     .vars()
                     .into_iter()
                     .map(|(name, v)| (name, v.as_tensor().detach()))

@@ -62,7 +62,7 @@ impl ChunkPrefix {
                 format!("value {i} is {}", self.actions[i]),
             ));
         }
-        if !(self.max_guidance >= 0.0) || !self.max_guidance.is_finite() {
+        if !is_valid_guidance(self.max_guidance) {
             return Err(PolicyError::bad_input(
                 "prefix.max_guidance",
                 format!("{}: must be a finite number >= 0", self.max_guidance),
@@ -70,6 +70,11 @@ impl ChunkPrefix {
         }
         Ok(())
     }
+}
+
+/// Whether `b` can clip the guidance weight: a finite number >= 0 (0 is unguided).
+pub fn is_valid_guidance(b: f32) -> bool {
+    b.is_finite() && b >= 0.0
 }
 
 /// A prefix in the model's space, ready for [`crate::FlowModel::sample_guided`]

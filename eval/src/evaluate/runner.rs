@@ -179,7 +179,7 @@ impl LoopConfig {
                     .into(),
             ));
         }
-        if !(self.rtc_guidance >= 0.0) || !self.rtc_guidance.is_finite() {
+        if !haptic_policy::rtc::is_valid_guidance(self.rtc_guidance) {
             return Err(EvalError::Invalid(format!(
                 "--rtc-guidance {}: must be a finite number >= 0",
                 self.rtc_guidance

@@ -454,6 +454,9 @@ impl FlowModel {
                 ),
             ));
         }
+        // a clip of 0 weighs the guidance 0 at every step: sampled unguided, with no
+        // backward pass
+        let guide = guide.filter(|g| g.max_guidance > 0.0);
         // sampling is never differentiated: detaching drops each step's graph, so
         // memory stays at one step's activations (the weights are tracked variables)
         let ctx = self.prepare(&self.context(obs)?.detach())?;
@@ -463,9 +466,7 @@ impl FlowModel {
             let tau = (i as f64 * dt) as f32;
             let t = vec![tau; b];
             let v = match guide {
-                // a clip of 0 weighs the guidance 0 at every step: no backward pass
                 None => self.velocity(&ctx, &x, &t)?,
-                Some(g) if g.max_guidance == 0.0 => self.velocity(&ctx, &x, &t)?,
                 Some(g) => {
                     // Â¹ = x + (1 − τ) v; its vector–Jacobian product with the weighted
                     // error (Y − Â¹) W is the gradient of Σ (error · Â¹), error held fixed
