@@ -45,8 +45,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0.5)]
     pub chunk_threshold: f64,
     /// async: real-time chunking (Black et al. 2025): each request carries the queued
-    /// actions, checkpoint policies sample a chunk guided to continue them, and the
-    /// chunk replaces the queue instead of being averaged into it.
+    /// actions, checkpoint policies (and `serve`d ones) sample a chunk guided to
+    /// continue them, and the chunk replaces the queue instead of being averaged into it.
     #[arg(long)]
     pub rtc: bool,
     /// async with --rtc: the clip on the guidance weight, β (the paper's 5; LeRobot's

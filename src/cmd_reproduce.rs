@@ -156,13 +156,7 @@ fn tau_spreads(
 ) -> (RankSpread, RankSpread) {
     let ours: Vec<Vec<(usize, usize)>> = rows
         .iter()
-        .map(|(_, r, k)| {
-            r.cells
-                .iter()
-                .filter(|c| c.policy == *k)
-                .map(|c| (c.successes, c.trials))
-                .collect()
-        })
+        .map(|(_, r, k)| r.counts(k).into_iter().flatten().collect())
         .collect();
     let paper: Vec<Vec<(usize, usize)>> = PAPER_ABLATION
         .iter()
@@ -450,24 +444,14 @@ pub fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     ));
     let main_rows: Vec<serde_json::Value> = ["baseline", "teacher", "student"]
         .iter()
-        .map(|k| {
-            let cells: Vec<_> = tasks
-                .iter()
-                .map(|t| sync.cell(k, t).map(|c| (c.successes, c.trials)))
-                .collect();
-            serde_json::json!({"policy": k, "mean_pct": mean_pct(sync, k), "tasks": cells})
-        })
+        .map(|k| serde_json::json!({"policy": k, "mean_pct": mean_pct(sync, k), "tasks": sync.counts(k)}))
         .collect();
     let ablation: Vec<serde_json::Value> = rows
         .iter()
         .zip(PAPER_ABLATION)
         .map(|((l, r, k), (_, p, pm))| {
-            let cells: Vec<_> = tasks
-                .iter()
-                .map(|t| r.cell(k, t).map(|c| (c.successes, c.trials)))
-                .collect();
             serde_json::json!({
-                "row": l, "ours_mean_pct": mean_pct(r, k), "ours": cells,
+                "row": l, "ours_mean_pct": mean_pct(r, k), "ours": r.counts(k),
                 "paper_mean_pct": pm, "paper": p,
             })
         })
@@ -512,10 +496,10 @@ fn ablation_chart(rows: &[(&str, &EvalReport, &str); 4], tau: f64) -> Canvas {
         .zip(PAPER_ABLATION)
         .map(|((_, r, key), (_, p, _))| {
             let (s, n) = r
-                .tasks
-                .iter()
-                .filter_map(|t| r.cell(key, t))
-                .fold((0, 0), |(s, n), c| (s + c.successes, n + c.trials));
+                .counts(key)
+                .into_iter()
+                .flatten()
+                .fold((0, 0), |(s, n), (cs, cn)| (s + cs, n + cn));
             let paper: u32 = p.iter().sum();
             vec![wilson_bar(s, n), wilson_bar(paper as usize, 60)]
         })

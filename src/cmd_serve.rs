@@ -137,6 +137,7 @@ pub fn metadata(policy: &FlowPolicy, source: &str) -> Metadata {
                 format!("haptic-twin {}", env!("CARGO_PKG_VERSION")),
             ),
         ],
+        real_time_chunking: policy.continues_prefix(),
     }
 }
 

@@ -1,7 +1,8 @@
 //! `serve` and `eval --policy ws://…` end to end: PyPI's openpi-client against our
 //! server, our evaluation against a Python server written with openpi-client's
 //! msgpack helpers, a 64 MiB frame against the server's memory, a misbehaving server
-//! against the evaluation, Ctrl-C, and the loopback bench.
+//! against the evaluation, real-time chunking over the wire against the same model
+//! in process, Ctrl-C, and the loopback bench.
 
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -31,6 +32,32 @@ fn checkpoint(dir: &Path) -> PathBuf {
     let cfg = ModelConfig::so101(PolicyKind::Baseline, ObsMode::State);
     let (model, params) = FlowModel::init(&cfg, 7).unwrap();
     let p = dir.join("baseline.safetensors");
+    haptic_policy::save_model(&p, &model, &params, None).unwrap();
+    p
+}
+
+/// [`checkpoint`] with its zero-initialised layers (adaLN-Zero's modulation, the
+/// output) drawn at random, so that its chunks depend on the observation and on the
+/// flow: an untrained model's velocity is zero and its chunk the starting noise.
+fn reactive_checkpoint(dir: &Path) -> PathBuf {
+    let cfg = ModelConfig::so101(PolicyKind::Baseline, ObsMode::State);
+    let (model, params) = FlowModel::init(&cfg, 7).unwrap();
+    let mut woken = 0;
+    for (_, var) in params.vars() {
+        let t = var.as_tensor();
+        let size: f32 = t.abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
+        if size == 0.0 {
+            let r = candle_core::Tensor::randn(0f32, 0.02, t.shape(), t.device()).unwrap();
+            var.set(&r).unwrap();
+            woken += 1;
+        }
+    }
+    assert!(
+        woken > 0,
+        "no zero-initialised layer in {:?}",
+        params.names()
+    );
+    let p = dir.join("reactive.safetensors");
     haptic_policy::save_model(&p, &model, &params, None).unwrap();
     p
 }
@@ -133,6 +160,10 @@ fn openpi_client_reads_metadata_gets_actions_and_needs_the_key() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(out.contains("actions (50, 12) float32"), "{out}");
+    assert!(
+        out.contains("real-time chunking: a chunk continuing 20 queued actions"),
+        "{out}"
+    );
     assert!(out.contains("key None: refused with HTTP 401"), "{out}");
     assert!(out.contains("openpi-client check: ok"), "{out}");
 }
@@ -205,6 +236,71 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
     for f in ["report.md", "table.csv", "junit.xml", "success_rate.png"] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
+}
+
+/// `eval --mode async` on two short jar trials; each trial's qpos digest.
+fn async_digests(policy: &str, extra: &[&str], dir: &Path, name: &str) -> Vec<String> {
+    let out = dir.join(name);
+    let o = Command::new(BIN)
+        .args(["eval", "--policy", policy])
+        .arg("--scenario")
+        .arg(short_jar(dir))
+        .args(["--trials", "2", "--jobs", "2", "--mode", "async"])
+        .args(["--latency-ms", "100"])
+        .args(extra)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j = report(&out);
+    j["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            assert!(t["chunks"].as_u64().unwrap() >= 2, "{t}");
+            t["qpos_hash"].as_str().unwrap().to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn real_time_chunking_over_the_wire_is_the_checkpoint_in_process() {
+    let d = tmp("rtc");
+    let ckpt = reactive_checkpoint(&d);
+    // deterministic sampling on both sides, so the chunks can be compared bit for bit
+    let (_srv, addr) = serve(&ckpt, &["--noise-scale", "0"]);
+    let meta =
+        haptic_remote::Connection::open(&haptic_remote::ClientConfig::new(&format!("ws://{addr}")))
+            .unwrap()
+            .meta;
+    assert!(meta.real_time_chunking, "a checkpoint continues prefixes");
+    let remote = format!("m=ws://{addr}");
+    let local = format!("m={}", ckpt.display());
+    let zero = ["--noise-scale", "0"];
+    let rtc_remote = async_digests(&remote, &["--rtc"], &d, "rtc-remote");
+    let rtc_local = async_digests(&local, &["--rtc", zero[0], zero[1]], &d, "rtc-local");
+    assert_eq!(
+        rtc_remote, rtc_local,
+        "the server continued the prefix as in process"
+    );
+    let merged = async_digests(&remote, &[], &d, "merge-remote");
+    for (r, m) in rtc_remote.iter().zip(&merged) {
+        assert_ne!(r, m, "with --rtc the trials must differ from the merge");
+    }
+    let guided_less = async_digests(&remote, &["--rtc", "--rtc-guidance", "0"], &d, "b0");
+    assert_eq!(
+        guided_less,
+        async_digests(
+            &local,
+            &["--rtc", "--rtc-guidance", "0", zero[0], zero[1]],
+            &d,
+            "b0-local"
+        ),
+        "the guidance clip travels with the prefix"
+    );
+    assert_ne!(guided_less, rtc_remote);
 }
 
 fn peak_rss_kib(pid: u32) -> u64 {

@@ -64,6 +64,7 @@ fn reproduce_tiny_writes_every_report() {
     assert!((0.55..0.66).contains(&share), "{paper}");
     // every policy met 2 trials on each of the three tasks, in both modes
     for row in j["ablation"].as_array().unwrap() {
+        assert_eq!(row["ours"].as_array().unwrap().len(), 3, "{row}");
         for cell in row["ours"].as_array().unwrap() {
             assert_eq!(cell[1], 2, "{row}");
         }

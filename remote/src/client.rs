@@ -10,7 +10,7 @@ use std::io;
 use std::net::{TcpStream, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
-use haptic_policy::{ActionChunk, InputSpec, Observation, Policy, PolicyError};
+use haptic_policy::{ActionChunk, ChunkPrefix, InputSpec, Observation, Policy, PolicyError};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::http::HeaderValue;
 use tungstenite::protocol::WebSocketConfig;
@@ -143,18 +143,7 @@ impl Connection {
         let mut c = Self {
             ws,
             cfg: cfg.clone(),
-            meta: Metadata {
-                chunk_len: 0,
-                action_dim: 0,
-                state_dim: 0,
-                joint_names: vec![],
-                observation_keys: vec![],
-                cameras: vec![],
-                environment_dim: None,
-                tasks: vec![],
-                task_names: vec![],
-                model: vec![],
-            },
+            meta: Metadata::default(),
         };
         let frame = c.receive("the metadata frame")?;
         let v = codec::decode(&frame)
@@ -229,9 +218,18 @@ impl Connection {
         self.receive("reply")
     }
 
-    /// One observation → one chunk of the metadata's shape.
-    pub fn infer(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
-        let frame = codec::encode(&protocol::observation_value(obs, self.meta.inputs()));
+    /// One observation → one chunk of the metadata's shape. With a `prefix` (real-time
+    /// chunking) the request carries it for the server to continue.
+    pub fn infer(
+        &mut self,
+        obs: &Observation,
+        prefix: Option<&ChunkPrefix>,
+    ) -> Result<ActionChunk, PolicyError> {
+        let inputs = self.meta.inputs();
+        let frame = codec::encode(&match prefix {
+            Some(p) => protocol::continuing_value(obs, inputs, p),
+            None => protocol::observation_value(obs, inputs),
+        });
         let reply = self.round_trip(frame)?;
         let url = &self.cfg.url;
         let v = codec::decode(&reply).map_err(|e| remote("bad_reply", format!("{url}: {e}")))?;
@@ -282,6 +280,32 @@ impl Policy for RemotePolicy {
     }
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
+        self.ask(obs, None)
+    }
+
+    /// Servers whose metadata says `real_time_chunking: true` continue a prefix.
+    fn continues_prefix(&self) -> bool {
+        self.meta.real_time_chunking
+    }
+
+    fn act_continuing(
+        &mut self,
+        obs: &Observation,
+        prefix: &ChunkPrefix,
+    ) -> Result<ActionChunk, PolicyError> {
+        self.ask(obs, self.meta.real_time_chunking.then_some(prefix))
+    }
+
+    fn reset(&mut self) {}
+}
+
+impl RemotePolicy {
+    /// One request on this policy's connection (opened on first use).
+    fn ask(
+        &mut self,
+        obs: &Observation,
+        prefix: Option<&ChunkPrefix>,
+    ) -> Result<ActionChunk, PolicyError> {
         if self.conn.is_none() {
             let c = Connection::open(&self.cfg)?;
             if (c.meta.chunk_len, c.meta.action_dim) != (self.meta.chunk_len, self.meta.action_dim)
@@ -303,13 +327,11 @@ impl Policy for RemotePolicy {
         let Some(c) = self.conn.as_mut() else {
             return Err(remote("closed", "no connection"));
         };
-        let r = c.infer(obs);
+        let r = c.infer(obs, prefix);
         if r.is_err() {
             // the stream may be mid-frame: never reuse it
             self.conn = None;
         }
         r
     }
-
-    fn reset(&mut self) {}
 }

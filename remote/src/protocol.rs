@@ -10,12 +10,20 @@
 //!   `observation.tactile` (2, 10, 10) when it reads touch,
 //!   `observation.images.<camera>` (H, W, 3) uint8 when it reads images, and `task`
 //!   (the instruction or the task name).
+//!   With real-time chunking (Black, Galliker & Levine 2025), a request may also
+//!   carry the actions the robot still has queued, under the names LeRobot's RTC
+//!   gives them: `prev_chunk_left_over` (n, 12) float32, `inference_delay` (the steps
+//!   of them executed before the reply arrives) and optionally
+//!   `max_guidance_weight` (the clip β, 5 when absent). A server whose metadata says
+//!   `real_time_chunking: true` samples the chunk to continue them; others refuse
+//!   the keys by name. openpi's own servers send no such key, and clients then
+//!   send none.
 //! * reply: `actions` (K, 12) float32 and `server_timing` `{infer_ms}`; an error is a
 //!   text frame instead.
 
 use haptic_policy::{
-    ActionChunk, CameraFrame, InputSpec, Observation, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS,
-    TactileMaps,
+    ActionChunk, CameraFrame, ChunkPrefix, InputSpec, Observation, TACTILE_PADS, TAXEL_COLS,
+    TAXEL_ROWS, TactileMaps, rtc,
 };
 use rmpv::Value;
 
@@ -33,9 +41,17 @@ pub const IMAGES: &str = "observation.images.";
 pub const TASK: &str = "task";
 /// Key of the reply's actions.
 pub const ACTIONS: &str = "actions";
+/// Request key of real-time chunking's prefix: the actions still queued.
+pub const PREFIX: &str = "prev_chunk_left_over";
+/// Request key: steps of the prefix executed before the reply arrives (`d`).
+pub const DELAY: &str = "inference_delay";
+/// Request key: the clip on real-time chunking's guidance weight (`β`).
+pub const MAX_GUIDANCE: &str = "max_guidance_weight";
+/// Metadata key: the server's model continues a prefix.
+pub const RTC: &str = "real_time_chunking";
 
 /// What a server tells a client on connect.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Metadata {
     /// Steps per action chunk (`K`).
     pub chunk_len: usize,
@@ -57,6 +73,8 @@ pub struct Metadata {
     pub task_names: Vec<String>,
     /// About the model: `kind`, `obs_mode`, … (free text values).
     pub model: Vec<(String, String)>,
+    /// The model continues a prefix (real-time chunking's request keys are read).
+    pub real_time_chunking: bool,
 }
 
 impl Metadata {
@@ -107,6 +125,7 @@ impl Metadata {
         if let Some(d) = self.environment_dim {
             e.push(("environment_dim", Value::from(d as u64)));
         }
+        e.push((RTC, Value::Boolean(self.real_time_chunking)));
         codec::map(e)
     }
 
@@ -162,6 +181,16 @@ impl Metadata {
                 .collect(),
             _ => vec![],
         };
+        let real_time_chunking = match get(m, RTC) {
+            None => false,
+            Some(Value::Boolean(b)) => *b,
+            Some(o) => {
+                return Err(ProtocolError::new(
+                    RTC,
+                    format!("{}, expected a boolean", codec::kind(o)),
+                ));
+            }
+        };
         Ok(Self {
             chunk_len,
             action_dim,
@@ -173,6 +202,7 @@ impl Metadata {
             tasks: strs("tasks"),
             task_names: strs("task_names"),
             model,
+            real_time_chunking,
         })
     }
 }
@@ -209,6 +239,25 @@ pub fn observation_value(obs: &Observation, inputs: InputSpec) -> Value {
     let mut m: Vec<(Value, Value)> = e.into_iter().map(|(k, v)| (Value::from(k), v)).collect();
     m.push((Value::from(TASK), Value::from(obs.instruction.as_str())));
     Value::Map(m)
+}
+
+/// The request frame for an observation while the robot still executes `prefix`
+/// (real-time chunking): [`observation_value`]'s keys and the prefix's.
+pub fn continuing_value(obs: &Observation, inputs: InputSpec, prefix: &ChunkPrefix) -> Value {
+    let mut v = observation_value(obs, inputs);
+    if let Value::Map(m) = &mut v {
+        let shape = [prefix.steps(), prefix.action_dim];
+        m.push((
+            Value::from(PREFIX),
+            codec::f32_array(&shape, &prefix.actions),
+        ));
+        m.push((Value::from(DELAY), Value::from(prefix.delay as u64)));
+        m.push((
+            Value::from(MAX_GUIDANCE),
+            Value::F64(f64::from(prefix.max_guidance)),
+        ));
+    }
+    v
 }
 
 /// What the server checks a request against.
@@ -318,6 +367,75 @@ impl RequestSpec {
             task_index,
             instruction: task,
         })
+    }
+
+    /// Reads real-time chunking's keys: `None` when the request carries no prefix.
+    /// Every error names its key; a server whose model cannot continue a prefix
+    /// refuses one.
+    pub fn prefix(&self, v: &Value) -> Result<Option<ChunkPrefix>, ProtocolError> {
+        let m = codec::as_map(v, "request")?;
+        let Some(p) = get(m, PREFIX) else {
+            for k in [DELAY, MAX_GUIDANCE] {
+                if get(m, k).is_some() {
+                    return Err(ProtocolError::new(k, format!("given without `{PREFIX}`")));
+                }
+            }
+            return Ok(None);
+        };
+        let meta = &self.meta;
+        if !meta.real_time_chunking {
+            return Err(ProtocolError::new(
+                PREFIX,
+                format!(
+                    "this server's model does not continue a prefix (its metadata says `{RTC}: false`)"
+                ),
+            ));
+        }
+        let a = NdArray::from_value(p, PREFIX)?;
+        let steps = match a.shape[..] {
+            [n, d] if d == meta.action_dim && n <= meta.chunk_len => n,
+            _ => {
+                return Err(ProtocolError::new(
+                    PREFIX,
+                    format!(
+                        "shape {:?}, expected (steps, {}) with at most {} steps",
+                        a.shape, meta.action_dim, meta.chunk_len
+                    ),
+                ));
+            }
+        };
+        let actions = a.to_f32(PREFIX)?;
+        let delay = match get(m, DELAY) {
+            Some(d) => d.as_u64().filter(|&d| d as usize <= steps).ok_or_else(|| {
+                ProtocolError::new(
+                    DELAY,
+                    format!("{d}, expected an integer from 0 to the prefix's {steps} steps"),
+                )
+            })? as usize,
+            None => {
+                return Err(ProtocolError::new(
+                    DELAY,
+                    format!("missing (steps of `{PREFIX}` executed before the reply)"),
+                ));
+            }
+        };
+        let max_guidance = match get(m, MAX_GUIDANCE) {
+            None => rtc::MAX_GUIDANCE,
+            Some(g) => g
+                .as_f64()
+                .or_else(|| g.as_i64().map(|i| i as f64))
+                .map(|g| g as f32)
+                .filter(|&g| rtc::is_valid_guidance(g))
+                .ok_or_else(|| {
+                    ProtocolError::new(MAX_GUIDANCE, format!("{g}, expected a finite number >= 0"))
+                })?,
+        };
+        Ok(Some(ChunkPrefix {
+            actions,
+            action_dim: meta.action_dim,
+            delay,
+            max_guidance,
+        }))
     }
 
     /// The model's task index of an instruction (or task name).

@@ -379,11 +379,18 @@ fn answer(st: &State, frame: &[u8]) -> Result<Vec<u8>, String> {
         .spec
         .observation(&v)
         .map_err(|e| format!("bad request: {e}"))?;
+    let prefix = st
+        .spec
+        .prefix(&v)
+        .map_err(|e| format!("bad request: {e}"))?;
     let mut model = st.model.lock().unwrap_or_else(|p| p.into_inner());
     let t0 = Instant::now();
-    let chunk = std::panic::catch_unwind(AssertUnwindSafe(|| model.act(&obs)))
-        .map_err(|_| "inference failed: the model panicked".to_string())?
-        .map_err(|e| format!("inference failed: {e}"))?;
+    let chunk = std::panic::catch_unwind(AssertUnwindSafe(|| match &prefix {
+        Some(p) => model.act_continuing(&obs, p),
+        None => model.act(&obs),
+    }))
+    .map_err(|_| "inference failed: the model panicked".to_string())?
+    .map_err(|e| format!("inference failed: {e}"))?;
     let infer_ms = t0.elapsed().as_secs_f64() * 1e3;
     drop(model);
     let meta = &st.spec.meta;

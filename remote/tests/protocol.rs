@@ -8,9 +8,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use haptic_policy::{HoldPolicy, Observation, Policy, PolicyError};
+use haptic_policy::{
+    ActionChunk, ChunkPrefix, HoldPolicy, InputSpec, Observation, Policy, PolicyError,
+};
 use haptic_remote::codec::{self, DType};
-use haptic_remote::protocol::{self, STATE, TASK};
+use haptic_remote::protocol::{self, DELAY, MAX_GUIDANCE, PREFIX, STATE, TASK};
 use haptic_remote::{ClientConfig, Connection, Metadata, RemotePolicy, ServeConfig, Server};
 use rmpv::Value;
 use tungstenite::{Message, WebSocket};
@@ -29,6 +31,7 @@ fn metadata() -> Metadata {
         tasks: vec!["Pick a jar of marmalade and place it into the box".into()],
         task_names: vec!["jar".into()],
         model: vec![("kind".into(), "hold".into())],
+        real_time_chunking: false,
     }
 }
 
@@ -48,6 +51,14 @@ impl Drop for Running {
 }
 
 fn serve(api_key: Option<&str>) -> Running {
+    let hold = HoldPolicy {
+        chunk_len: K,
+        action_dim: 12,
+    };
+    serve_model(api_key, Box::new(hold), metadata())
+}
+
+fn serve_model(api_key: Option<&str>, model: Box<dyn Policy + Send>, meta: Metadata) -> Running {
     let server = Server::bind(
         ServeConfig {
             addr: "127.0.0.1:0".into(),
@@ -55,11 +66,8 @@ fn serve(api_key: Option<&str>) -> Running {
             max_frame_bytes: 1 << 20,
             max_clients: 16,
         },
-        Box::new(HoldPolicy {
-            chunk_len: K,
-            action_dim: 12,
-        }),
-        metadata(),
+        model,
+        meta,
     )
     .unwrap();
     let addr = server.local_addr().unwrap();
@@ -83,12 +91,17 @@ fn good() -> Vec<u8> {
 
 /// A raw client that has read the metadata frame.
 fn raw(addr: SocketAddr) -> WebSocket<TcpStream> {
+    raw_expecting(addr, &metadata())
+}
+
+/// A raw client that has read the metadata frame and checked it is `expected`.
+fn raw_expecting(addr: SocketAddr, expected: &Metadata) -> WebSocket<TcpStream> {
     let s = TcpStream::connect(addr).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
     let (mut ws, _) = tungstenite::client::client(format!("ws://{addr}/"), s).unwrap();
     let m = ws.read().unwrap();
     let meta = Metadata::from_value(&codec::decode(&m.into_data()).unwrap()).unwrap();
-    assert_eq!(meta, metadata());
+    assert_eq!(&meta, expected);
     ws
 }
 
@@ -471,4 +484,213 @@ fn the_client_names_what_a_bad_server_did() {
         Err(e) => assert_eq!(reason(&e), "bad_reply", "{e}"),
         Ok(_) => panic!("garbage metadata was accepted"),
     }
+}
+
+/// A model that continues a prefix in a way a test can read back: its chunk is the
+/// prefix, then steps holding the state, with the delay and the guidance clip
+/// written into the last step's first two values.
+struct Continuing;
+
+impl Policy for Continuing {
+    fn inputs(&self) -> InputSpec {
+        InputSpec::default()
+    }
+
+    fn chunk_shape(&self) -> (usize, usize) {
+        (K, 12)
+    }
+
+    fn act(&mut self, obs: &Observation) -> haptic_policy::Result<ActionChunk> {
+        Ok(ActionChunk {
+            chunk_len: K,
+            action_dim: 12,
+            actions: obs.joint_state.repeat(K),
+        })
+    }
+
+    fn continues_prefix(&self) -> bool {
+        true
+    }
+
+    fn act_continuing(
+        &mut self,
+        obs: &Observation,
+        prefix: &ChunkPrefix,
+    ) -> haptic_policy::Result<ActionChunk> {
+        let mut c = self.act(obs)?;
+        c.actions[..prefix.actions.len()].copy_from_slice(&prefix.actions);
+        let last = (K - 1) * 12;
+        c.actions[last] = prefix.delay as f32;
+        c.actions[last + 1] = prefix.max_guidance;
+        Ok(c)
+    }
+
+    fn reset(&mut self) {}
+}
+
+fn rtc_metadata() -> Metadata {
+    Metadata {
+        real_time_chunking: true,
+        ..metadata()
+    }
+}
+
+fn with_prefix(steps: usize, extra: Vec<(&str, Value)>) -> Vec<u8> {
+    let q: Vec<f32> = (0..12).map(|i| i as f32).collect();
+    let prefix: Vec<f32> = (0..steps * 12).map(|i| 100.0 + i as f32).collect();
+    let mut e = vec![
+        (STATE, state(&q)),
+        (TASK, Value::from("jar")),
+        (PREFIX, codec::f32_array(&[steps, 12], &prefix)),
+    ];
+    e.extend(extra);
+    request(e)
+}
+
+#[test]
+fn a_prefix_reaches_a_model_that_continues_one() {
+    let s = serve_model(None, Box::new(Continuing), rtc_metadata());
+    let mut ws = raw_expecting(s.addr, &rtc_metadata());
+    let a = exchange(&mut ws, with_prefix(2, vec![(DELAY, Value::from(1u64))])).unwrap();
+    let prefix: Vec<f32> = (0..24).map(|i| 100.0 + i as f32).collect();
+    assert_eq!(
+        &a[..24],
+        &prefix[..],
+        "the chunk starts with the sent prefix"
+    );
+    assert_eq!(
+        &a[24..36],
+        &(0..12).map(|i| i as f32).collect::<Vec<_>>()[..]
+    );
+    let last = (K - 1) * 12;
+    assert_eq!(a[last], 1.0, "inference_delay");
+    assert_eq!(
+        a[last + 1],
+        haptic_policy::rtc::MAX_GUIDANCE,
+        "the paper's β when absent"
+    );
+    let a = exchange(
+        &mut ws,
+        with_prefix(
+            3,
+            vec![(DELAY, Value::from(3u64)), (MAX_GUIDANCE, Value::F64(10.0))],
+        ),
+    )
+    .unwrap();
+    assert_eq!((a[last], a[last + 1]), (3.0, 10.0));
+    // without the keys the same server answers as `act`
+    assert_eq!(exchange(&mut ws, good()).unwrap()[..12], a[36..48]);
+
+    // the client: the metadata says the server continues prefixes, and the prefix
+    // goes over the wire
+    let mut p = RemotePolicy::probe(&ClientConfig::new(&format!("ws://{}", s.addr))).unwrap();
+    assert!(p.continues_prefix());
+    let mut obs = Observation::from_joint_state(vec![0.5; 12], 0);
+    obs.instruction = "jar".into();
+    let sent = ChunkPrefix {
+        actions: vec![7.0; 24],
+        action_dim: 12,
+        delay: 2,
+        max_guidance: 0.0,
+    };
+    let c = p.act_continuing(&obs, &sent).unwrap();
+    assert_eq!(&c.actions[..24], &sent.actions[..]);
+    assert_eq!((c.actions[last], c.actions[last + 1]), (2.0, 0.0));
+    assert_eq!(p.act(&obs).unwrap().actions[..24], [0.5; 24]);
+}
+
+#[test]
+fn bad_prefixes_are_named_and_refused_where_none_is_read() {
+    let s = serve_model(None, Box::new(Continuing), rtc_metadata());
+    let mut ws = raw_expecting(s.addr, &rtc_metadata());
+    let q = [0.0f32; 12];
+    refused(
+        &mut ws,
+        with_prefix(2, vec![]),
+        &["inference_delay", "missing"],
+    );
+    refused(
+        &mut ws,
+        with_prefix(2, vec![(DELAY, Value::from(3u64))]),
+        &["inference_delay", "3", "from 0 to the prefix's 2 steps"],
+    );
+    refused(
+        &mut ws,
+        with_prefix(2, vec![(DELAY, Value::from(-1i64))]),
+        &["inference_delay", "-1"],
+    );
+    refused(
+        &mut ws,
+        with_prefix(K + 1, vec![(DELAY, Value::from(0u64))]),
+        &["prev_chunk_left_over", "[6, 12]", "at most 5 steps"],
+    );
+    refused(
+        &mut ws,
+        request(vec![
+            (STATE, state(&q)),
+            (TASK, Value::from("jar")),
+            (PREFIX, codec::f32_array(&[24], &[0.0; 24])),
+            (DELAY, Value::from(0u64)),
+        ]),
+        &["prev_chunk_left_over", "shape [24]", "(steps, 12)"],
+    );
+    let mut nan = [0.0f32; 24];
+    nan[13] = f32::NAN;
+    refused(
+        &mut ws,
+        request(vec![
+            (STATE, state(&q)),
+            (TASK, Value::from("jar")),
+            (PREFIX, codec::f32_array(&[2, 12], &nan)),
+            (DELAY, Value::from(0u64)),
+        ]),
+        &["prev_chunk_left_over", "value 13 is NaN"],
+    );
+    for g in [Value::F64(-1.0), Value::F64(f64::NAN), Value::from("five")] {
+        refused(
+            &mut ws,
+            with_prefix(
+                2,
+                vec![(DELAY, Value::from(0u64)), (MAX_GUIDANCE, g.clone())],
+            ),
+            &["max_guidance_weight", "a finite number >= 0"],
+        );
+    }
+    refused(
+        &mut ws,
+        request(vec![
+            (STATE, state(&q)),
+            (TASK, Value::from("jar")),
+            (DELAY, Value::from(0u64)),
+        ]),
+        &["inference_delay", "without `prev_chunk_left_over`"],
+    );
+
+    // a server whose model cannot continue a prefix says so rather than ignore it
+    let hold = serve(None);
+    let mut ws = raw(hold.addr);
+    refused(
+        &mut ws,
+        with_prefix(2, vec![(DELAY, Value::from(0u64))]),
+        &[
+            "prev_chunk_left_over",
+            "does not continue a prefix",
+            "real_time_chunking: false",
+        ],
+    );
+    let mut p = RemotePolicy::probe(&ClientConfig::new(&format!("ws://{}", hold.addr))).unwrap();
+    assert!(!p.continues_prefix(), "openpi servers advertise nothing");
+    let mut obs = Observation::from_joint_state(vec![0.5; 12], 0);
+    obs.instruction = "jar".into();
+    let sent = ChunkPrefix {
+        actions: vec![7.0; 24],
+        action_dim: 12,
+        delay: 2,
+        max_guidance: 5.0,
+    };
+    assert_eq!(
+        p.act_continuing(&obs, &sent).unwrap().actions[..24],
+        [0.5; 24],
+        "the client sends no prefix to a server that reads none"
+    );
 }

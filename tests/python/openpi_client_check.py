@@ -69,6 +69,15 @@ def main():
         print(f"bad request answered with an error: {str(e).splitlines()[-1]}")
     out = client.infer(observation(meta))
     assert out["actions"].shape == (meta["chunk_len"], 12)
+    # real-time chunking: the queued actions under LeRobot's RTC names
+    assert meta["real_time_chunking"] is True, meta
+    rtc = observation(meta)
+    rtc["prev_chunk_left_over"] = out["actions"][10:30]
+    rtc["inference_delay"] = 3
+    rtc["max_guidance_weight"] = 10.0
+    cont = client.infer(rtc)["actions"]
+    assert cont.shape == (meta["chunk_len"], 12) and np.isfinite(cont).all(), cont
+    print(f"real-time chunking: a chunk continuing {len(rtc['prev_chunk_left_over'])} queued actions")
     for k in (None, key + "x"):
         status = refused(host, port, k)
         assert status == 401, f"key {k!r}: expected HTTP 401, got {status}"

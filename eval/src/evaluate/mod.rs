@@ -174,6 +174,15 @@ impl EvalReport {
             .iter()
             .find(|c| c.policy == policy && c.task == task)
     }
+
+    /// A policy's successes and trials per task, in the report's task order (`None`
+    /// for a task it has no cell of).
+    pub fn counts(&self, policy: &str) -> Vec<Option<(usize, usize)>> {
+        self.tasks
+            .iter()
+            .map(|t| self.cell(policy, t).map(|c| (c.successes, c.trials)))
+            .collect()
+    }
 }
 
 /// Runs the evaluation (see the module documentation).

@@ -22,7 +22,8 @@
 //! has it for SmolVLA) the request carries the queue as the chunk's prefix, the
 //! policy samples a chunk that continues it (`haptic_policy::rtc`), and the arrived
 //! chunk replaces the queue from the tick it arrives at instead of being averaged
-//! into it. Policies that cannot continue a prefix (remote ones) keep LeRobot's merge.
+//! into it. Policies that cannot continue a prefix (servers whose metadata does not
+//! say `real_time_chunking`) keep LeRobot's merge.
 //!
 //! Both modes: actions are LeRobot units. A non-finite value, or one more than
 //! [`RANGE_TOLERANCE`] of the joint's span outside its servo range, ends the trial
