@@ -205,6 +205,8 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
             "async",
             "--latency-ms",
             "100",
+            // asked for, but an openpi server continues no prefix: merged, and said
+            "--rtc",
         ])
         .arg("--out")
         .arg(&out)
@@ -212,6 +214,11 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j = report(&out);
+    let notes = j["notes"].to_string();
+    assert!(
+        notes.contains("`hold` cannot continue a prefix") && notes.contains("merged"),
+        "{notes}"
+    );
     let trials = j["trials"].as_array().unwrap();
     assert_eq!(trials.len(), 2);
     for (i, t) in trials.iter().enumerate() {
@@ -254,6 +261,11 @@ fn async_digests(policy: &str, extra: &[&str], dir: &Path, name: &str) -> Vec<St
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j = report(&out);
+    assert!(
+        !j["notes"].to_string().contains("cannot continue"),
+        "{}",
+        j["notes"]
+    );
     j["trials"]
         .as_array()
         .unwrap()

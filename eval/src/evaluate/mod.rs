@@ -310,6 +310,17 @@ fn summarise(cfg: &EvalConfig, tasks: Vec<String>, hz: &[f64], runs: Vec<TrialRu
         }
     };
     drop(inputs);
+    for p in cfg.policies.iter().map(|p| &p.label) {
+        if !runs
+            .iter()
+            .any(|r| r.rtc_unsupported && r.result.policy == *p)
+        {
+            continue;
+        }
+        notes.push(format!(
+            "`{p}` cannot continue a prefix (a server whose metadata lacks `real_time_chunking: true`): its async chunks were merged as without --rtc"
+        ));
+    }
     let mut timing = Timing::default();
     let mut trials = vec![];
     let mut records = vec![];

@@ -324,6 +324,9 @@ pub struct TrialRun {
     pub timing: TrialTiming,
     /// The episode's per-tick recording, when asked for (the `--rerun` hook).
     pub record: Option<EpisodeRecord>,
+    /// Real-time chunking was asked for and the policy could not continue a prefix,
+    /// so its chunks were merged instead.
+    pub rtc_unsupported: bool,
 }
 
 /// What a trial needs to know.
@@ -395,6 +398,7 @@ fn run_expert_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
             inference_s: 0.0,
         },
         record: plan.keep_record.then_some(record),
+        rtc_unsupported: false,
     })
 }
 
@@ -812,6 +816,7 @@ fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRu
             round_trip_ms,
         },
         reward_input,
+        rtc_unsupported: plan.loop_cfg.rtc && !lp.rtc,
         timing: lp.timing,
         record,
     })
