@@ -191,29 +191,9 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
         .unwrap();
     let _srv = Proc(child);
     let port = line.trim().strip_prefix("PORT ").expect(&line).to_string();
-    let out = d.join("report");
-    let o = Command::new(BIN)
-        .args(["eval", "--policy", &format!("hold=ws://127.0.0.1:{port}")])
-        .arg("--scenario")
-        .arg(short_jar(&d))
-        .args([
-            "--trials",
-            "2",
-            "--jobs",
-            "2",
-            "--mode",
-            "async",
-            "--latency-ms",
-            "100",
-            // asked for, but an openpi server continues no prefix: merged, and said
-            "--rtc",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j = report(&out);
+    // --rtc asked for, but an openpi server continues no prefix: merged, and said
+    let policy = format!("hold=ws://127.0.0.1:{port}");
+    let (out, j) = async_eval(&policy, &["--rtc"], &d, "report");
     let notes = j["notes"].to_string();
     assert!(
         notes.contains("`hold` cannot continue a prefix") && notes.contains("merged"),
@@ -245,8 +225,14 @@ fn eval_scores_a_python_server_like_a_checkpoint() {
     }
 }
 
-/// `eval --mode async` on two short jar trials; each trial's qpos digest.
-fn async_digests(policy: &str, extra: &[&str], dir: &Path, name: &str) -> Vec<String> {
+/// `eval --mode async --latency-ms 100` on two short jar trials into `dir/name`:
+/// that folder and its report.
+fn async_eval(
+    policy: &str,
+    extra: &[&str],
+    dir: &Path,
+    name: &str,
+) -> (PathBuf, serde_json::Value) {
     let out = dir.join(name);
     let o = Command::new(BIN)
         .args(["eval", "--policy", policy])
@@ -261,6 +247,12 @@ fn async_digests(policy: &str, extra: &[&str], dir: &Path, name: &str) -> Vec<St
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j = report(&out);
+    (out, j)
+}
+
+/// [`async_eval`]'s qpos digest per trial, for a policy that continues prefixes.
+fn async_digests(policy: &str, extra: &[&str], dir: &Path, name: &str) -> Vec<String> {
+    let (_, j) = async_eval(policy, extra, dir, name);
     assert!(
         !j["notes"].to_string().contains("cannot continue"),
         "{}",

@@ -535,6 +535,20 @@ fn rtc_metadata() -> Metadata {
     }
 }
 
+/// A jar observation holding every joint at 0.5, and a two-step prefix of 7s with
+/// delay 2 and guidance clip `max_guidance`.
+fn jar_and_prefix(max_guidance: f32) -> (Observation, ChunkPrefix) {
+    let mut obs = Observation::from_joint_state(vec![0.5; 12], 0);
+    obs.instruction = "jar".into();
+    let prefix = ChunkPrefix {
+        actions: vec![7.0; 24],
+        action_dim: 12,
+        delay: 2,
+        max_guidance,
+    };
+    (obs, prefix)
+}
+
 fn with_prefix(steps: usize, extra: Vec<(&str, Value)>) -> Vec<u8> {
     let q: Vec<f32> = (0..12).map(|i| i as f32).collect();
     let prefix: Vec<f32> = (0..steps * 12).map(|i| 100.0 + i as f32).collect();
@@ -585,14 +599,7 @@ fn a_prefix_reaches_a_model_that_continues_one() {
     // goes over the wire
     let mut p = RemotePolicy::probe(&ClientConfig::new(&format!("ws://{}", s.addr))).unwrap();
     assert!(p.continues_prefix());
-    let mut obs = Observation::from_joint_state(vec![0.5; 12], 0);
-    obs.instruction = "jar".into();
-    let sent = ChunkPrefix {
-        actions: vec![7.0; 24],
-        action_dim: 12,
-        delay: 2,
-        max_guidance: 0.0,
-    };
+    let (obs, sent) = jar_and_prefix(0.0);
     let c = p.act_continuing(&obs, &sent).unwrap();
     assert_eq!(&c.actions[..24], &sent.actions[..]);
     assert_eq!((c.actions[last], c.actions[last + 1]), (2.0, 0.0));
@@ -680,14 +687,7 @@ fn bad_prefixes_are_named_and_refused_where_none_is_read() {
     );
     let mut p = RemotePolicy::probe(&ClientConfig::new(&format!("ws://{}", hold.addr))).unwrap();
     assert!(!p.continues_prefix(), "openpi servers advertise nothing");
-    let mut obs = Observation::from_joint_state(vec![0.5; 12], 0);
-    obs.instruction = "jar".into();
-    let sent = ChunkPrefix {
-        actions: vec![7.0; 24],
-        action_dim: 12,
-        delay: 2,
-        max_guidance: 5.0,
-    };
+    let (obs, sent) = jar_and_prefix(5.0);
     assert_eq!(
         p.act_continuing(&obs, &sent).unwrap().actions[..24],
         [0.5; 24],
