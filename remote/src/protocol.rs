@@ -4,9 +4,11 @@
 //! * metadata (server → client, first frame): `chunk_len`, `action_dim`,
 //!   `state_dim`, `joint_names`, `observation_keys` (the keys the model needs),
 //!   `cameras` (name → `[height, width]`), `tasks` (the instructions, in the
-//!   model's task order), `task_names`, `model` (`kind`, `obs_mode`, …).
+//!   model's task order), `task_names`, `model` (`kind`, `obs_mode`, …),
+//!   `environment_dim`, `real_time_chunking`.
 //! * request (client → server): `observation.state` (12,) float32,
-//!   `observation.environment_state` (object pose) when the model reads it,
+//!   `observation.environment_state` (`environment_dim` values: object pose, the
+//!   carton lid's) when the model reads it,
 //!   `observation.tactile` (2, 10, 10) when it reads touch,
 //!   `observation.images.<camera>` (H, W, 3) uint8 when it reads images, and `task`
 //!   (the instruction or the task name).
