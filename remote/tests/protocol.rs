@@ -694,3 +694,21 @@ fn bad_prefixes_are_named_and_refused_where_none_is_read() {
         "the client sends no prefix to a server that reads none"
     );
 }
+
+#[test]
+fn metadata_says_whether_the_model_continues_a_prefix() {
+    for m in [metadata(), rtc_metadata()] {
+        assert_eq!(Metadata::from_value(&m.to_value()).unwrap(), m);
+    }
+    // an openpi server sends no such key: taken as no
+    let Value::Map(mut entries) = rtc_metadata().to_value() else {
+        unreachable!()
+    };
+    entries.retain(|(k, _)| codec::key_name(k).as_deref() != Some(protocol::RTC));
+    let plain = Metadata::from_value(&Value::Map(entries.clone())).unwrap();
+    assert!(!plain.real_time_chunking);
+    entries.push((Value::from(protocol::RTC), Value::from("yes")));
+    let e = Metadata::from_value(&Value::Map(entries)).unwrap_err();
+    assert_eq!(e.key, "real_time_chunking", "{e}");
+    assert!(e.message.contains("expected a boolean"), "{e}");
+}
