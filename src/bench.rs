@@ -166,6 +166,7 @@ fn pads_on_off_case(seconds: f64, grip: f64) -> Result<serde_json::Value> {
             damage: None,
             surface: None,
             look: Default::default(),
+            reference: None,
         }]);
         let mut twin = Twin::new(&spec)?;
         let mut q = twin.joint_positions(Side::Right)?;

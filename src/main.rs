@@ -20,6 +20,7 @@ mod bench_rerun;
 mod cmd_dataset;
 mod cmd_eval;
 mod cmd_gallery;
+mod cmd_object;
 mod cmd_reproduce;
 mod cmd_rerun;
 mod cmd_serve;
@@ -90,6 +91,11 @@ enum Command {
         #[command(flatten)]
         rerun: cmd_rerun::RerunTarget,
     },
+    /// The task objects' mechanics: squeeze one between two pads to failure.
+    Object {
+        #[command(subcommand)]
+        action: ObjectAction,
+    },
     /// The fingertip tactile pads.
     Tactile {
         #[command(subcommand)]
@@ -135,6 +141,15 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+}
+
+#[derive(Subcommand)]
+enum ObjectAction {
+    /// Squeeze each scenario's task object between two of the gripper's pads at
+    /// 2 mm/s to failure and back: force against deflection beside the scenario's
+    /// reference curve, and the grip window from the loosest slip-free hold to the
+    /// first damage (in gripper units and newtons).
+    Probe(cmd_object::ProbeArgs),
 }
 
 #[derive(Subcommand)]
@@ -291,6 +306,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 output.display()
             );
         }
+        Command::Object {
+            action: ObjectAction::Probe(args),
+        } => cmd_object::probe(&args)?,
         Command::Tactile {
             action:
                 TactileAction::Probe {

@@ -211,6 +211,7 @@ fn squeeze_box_to_saturation(limit: f64, expected_stall: f64) {
         damage: None,
         surface: None,
         look: Default::default(),
+        reference: None,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut q = twin.joint_positions(Side::Right).unwrap();

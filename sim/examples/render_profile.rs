@@ -33,6 +33,7 @@ fn scene(render: RenderSpec) -> SceneSpec {
         damage: None,
         surface: None,
         look: haptic_sim::scene::Look::Jar,
+        reference: None,
     };
     let mut spec = SceneSpec::paper().with_objects(vec![jar]);
     spec.render = render;

@@ -14,6 +14,7 @@ pub mod probe;
 pub mod robot;
 pub mod scene;
 pub mod servo;
+pub mod squeeze;
 pub mod tactile;
 pub mod twin;
 pub mod xml;

@@ -367,6 +367,40 @@ impl Twin {
         model.geom_size_mut()[geom] = size;
     }
 
+    /// A joint's spring reference (MuJoCo's `qpos_spring`) at `qpos` address `adr`.
+    pub fn spring_reference(&self, adr: usize) -> f64 {
+        self.model().qpos_spring()[adr]
+    }
+
+    /// Moves a joint's spring reference (at `qpos` address `adr`) for the following
+    /// steps: how a dented wall plate keeps its dent.
+    pub fn set_spring_reference(&mut self, adr: usize, value: f64) {
+        // SAFETY: the twin owns its model, and no other reference to it is alive
+        let model = unsafe { self.data.model_mut() };
+        model.qpos_spring_mut()[adr] = value;
+    }
+
+    /// The collision geoms (`contype` or `conaffinity` set) of `body` and of the bodies
+    /// below it: a compliant object's core and plates.
+    pub fn object_geoms(&self, body: usize) -> Vec<usize> {
+        let m = self.model();
+        let within = |mut b: usize| loop {
+            if b == body {
+                return true;
+            }
+            if b == 0 {
+                return false;
+            }
+            b = m.body_parentid()[b] as usize;
+        };
+        (0..m.ffi().ngeom as usize)
+            .filter(|&g| {
+                (m.geom_contype()[g] != 0 || m.geom_conaffinity()[g] != 0)
+                    && within(m.geom_bodyid()[g] as usize)
+            })
+            .collect()
+    }
+
     /// Recomputes everything at the current state, sensors included, without
     /// advancing time.
     pub fn forward_sensing(&mut self) {

@@ -27,6 +27,7 @@ fn object(name: &str, shape: Shape, mass: f64, pos: [f64; 3]) -> ObjectSpec {
         damage: None,
         surface: None,
         look: Default::default(),
+        reference: None,
     }
 }
 

@@ -349,6 +349,7 @@ fn a_held_50_g_box_loads_both_pads_alike() {
         damage: None,
         surface: None,
         look: Default::default(),
+        reference: None,
     }]);
     let mut twin = Twin::new(&spec).unwrap();
     let mut tac = TactileArray::new(&twin, TactileConfig::default()).unwrap();

@@ -92,6 +92,7 @@ impl GraspWatch {
             .sqrt();
         if d > SLIP_M && !self.slip {
             self.slip = true;
+            ep.note_loss();
             ep.note_event(
                 "slip",
                 format!("object moved {:.1} mm in the grasp", d * 1e3),
@@ -99,6 +100,7 @@ impl GraspWatch {
         }
         if d > DROP_M && !self.drop {
             self.drop = true;
+            ep.note_loss();
             ep.note_event("drop", format!("object {:.1} mm from the grasp", d * 1e3));
         }
         Ok(())

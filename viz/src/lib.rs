@@ -1,5 +1,5 @@
 //! `haptic-viz`: pictures of every stage. Bar charts of reports ([`chart`]), learning
-//! curves ([`curve`]), tactile maps as pictures ([`tactile_view`]) and Rerun
+//! curves ([`curve`]), force–deflection curves of squeezes ([`force_curve`]), tactile maps as pictures ([`tactile_view`]) and Rerun
 //! recordings of episodes and dataset replays (`rerun_log`, cargo feature `rerun`).
 //!
 //! The pictures are drawn with `plotters` into an RGB buffer ([`canvas`]) and saved
@@ -13,6 +13,7 @@ pub mod canvas;
 pub mod chart;
 pub mod curve;
 pub mod error;
+pub mod force_curve;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod tactile_view;

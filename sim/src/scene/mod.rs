@@ -33,10 +33,15 @@ mod fixture;
 mod object;
 
 pub use fixture::{CARTON_TAB_INSET, FixtureSpec, LID_STOP};
-pub use object::{Look, ObjectSpec, Shape};
+pub use object::{Look, ObjectSpec, ReferenceCurve, Shape};
 
 /// Physics timestep (s): 600 Hz.
 pub const TIMESTEP: f64 = 1.0 / 600.0;
+
+/// The fingertip pads' contact: friction (sliding, torsional, rolling), `solref`,
+/// `solimp`. A compliant object's jar plates take these over (at a higher priority) so
+/// the pads feel as they do on a rigid object.
+pub const PAD_CONTACT: [&str; 3] = ["1.2 0.005 0.0005", "0.006 1", "0.95 0.99 0.001"];
 
 /// The top camera: a RealSense D435 colour stream at 640×480. Intel's figure for the
 /// sensor is 69°×42° at 16:9; the 4:3 640×480 stream keeps the 42° vertical field
@@ -346,9 +351,9 @@ pub fn defaults() -> Element {
                         Element::new("geom")
                             .comment("elastomer fingertip pads: grippy, twist-resistant, stiff enough that a 58 g egg squeezed at the servo's 58.8 N limit sinks in by about 0.2 mm")
                             .attr("condim", "6")
-                            .attr("friction", "1.2 0.005 0.0005")
-                            .attr("solref", "0.006 1")
-                            .attr("solimp", "0.95 0.99 0.001")
+                            .attr("friction", PAD_CONTACT[0])
+                            .attr("solref", PAD_CONTACT[1])
+                            .attr("solimp", PAD_CONTACT[2])
                             .attr("priority", "1")
                             .attr("rgba", "0.15 0.15 0.18 1"),
                     ),

@@ -1,8 +1,8 @@
 //! The scene's objects: [`ObjectSpec`] (shape, mass, pose, friction, damage, surface,
 //! look), its checks, and its MJCF body (the shape's geom, a free joint unless fixed,
-//! the look's visual-only geoms).
+//! the look's visual-only geoms; a compliant object's core and plates).
 
-use crate::damage::model::DamageModel;
+use crate::damage::model::{DamageModel, PACK_TRAVEL_M, PLATE_TRAVEL_M};
 use crate::error::{Result, SimError};
 use crate::tactile::relief::SurfaceRelief;
 use crate::xml::{Element, num, nums};
@@ -44,6 +44,50 @@ pub struct ObjectSpec {
     /// Visual-only decoration drawn on it (no contacts, no mass).
     #[serde(default)]
     pub look: Look,
+    /// The published or estimated force–deflection curve the object should follow
+    /// under a two-pad squeeze, with its source (`haptic-twin object probe` draws it
+    /// beside the twin's). Documentation only: the physics never reads it.
+    #[serde(default)]
+    pub reference: Option<ReferenceCurve>,
+}
+
+/// A force–deflection curve to compare the twin's squeeze with.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceCurve {
+    /// Deflection across the object (mm), rising.
+    pub deflection_mm: Vec<f64>,
+    /// One pad's force at each deflection (N).
+    pub force_n: Vec<f64>,
+    /// Where the figures come from (a citation, or "estimate: ..." with its reasoning).
+    pub source: String,
+}
+
+impl ReferenceCurve {
+    fn validate(&self) -> std::result::Result<(), String> {
+        if self.deflection_mm.len() != self.force_n.len() || self.force_n.len() < 2 {
+            return Err(format!(
+                "reference: {} deflections and {} forces (at least 2 of each, as many of each)",
+                self.deflection_mm.len(),
+                self.force_n.len()
+            ));
+        }
+        if self
+            .deflection_mm
+            .iter()
+            .chain(&self.force_n)
+            .any(|v| !v.is_finite())
+        {
+            return Err("reference: a value is not finite".into());
+        }
+        if self.deflection_mm.windows(2).any(|w| w[1] < w[0]) {
+            return Err("reference: deflection_mm must not decrease".into());
+        }
+        if self.source.trim().is_empty() {
+            return Err("reference: the source must be named".into());
+        }
+        Ok(())
+    }
 }
 
 /// What an object looks like beyond its colour: visual-only geoms on its body.
@@ -134,7 +178,7 @@ impl Shape {
 }
 
 impl ObjectSpec {
-    pub(super) fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let what = format!("object `{}`", self.name);
         let bad = |message: String| SimError::Invalid {
             what: what.clone(),
@@ -173,6 +217,34 @@ impl ObjectSpec {
         }
         if let Some(d) = &self.damage {
             d.validate().map_err(|e| bad(e.to_string()))?;
+            match (d, &self.shape) {
+                (DamageModel::WallPlates { .. }, Shape::Cylinder { radius, height }) => {
+                    if *radius < 0.015 || *height < 0.03 {
+                        return Err(bad(format!(
+                            "wall plates need a cylinder at least 15 mm in radius and 30 mm tall, not {:.1} x {:.1} mm",
+                            radius * 1e3,
+                            height * 1e3
+                        )));
+                    }
+                }
+                (DamageModel::CrushablePack { .. }, Shape::Box { size }) => {
+                    if size[0].min(size[1]) < 0.02 || size[2] < 0.01 {
+                        return Err(bad(format!(
+                            "a crushable pack needs a box at least 20 mm wide and 10 mm tall, not {size:?} m"
+                        )));
+                    }
+                }
+                (DamageModel::WallPlates { .. }, _) => {
+                    return Err(bad("damage `wall_plates` needs a cylinder shape".into()));
+                }
+                (DamageModel::CrushablePack { .. }, _) => {
+                    return Err(bad("damage `crushable_pack` needs a box shape".into()));
+                }
+                _ => {}
+            }
+        }
+        if let Some(r) = &self.reference {
+            r.validate().map_err(&bad)?;
         }
         if let Some(r) = &self.surface {
             r.validate().map_err(bad)?;
@@ -194,12 +266,27 @@ impl ObjectSpec {
         Ok(())
     }
 
-    pub(super) fn element(&self) -> Element {
-        let geom = self
-            .shape
+    pub(crate) fn element(&self) -> Element {
+        let plates = self.plates();
+        let shape = match (&self.damage, &self.shape) {
+            (Some(DamageModel::WallPlates { .. }), Shape::Cylinder { radius, height }) => {
+                Shape::Cylinder {
+                    radius: radius - PLATE_T_M - PLATE_TRAVEL_M,
+                    height: *height,
+                }
+            }
+            (Some(DamageModel::CrushablePack { .. }), Shape::Box { size }) => {
+                let mut core = *size;
+                core[pack_axis(size)] -= 2.0 * (PLATE_T_M + PACK_TRAVEL_M);
+                Shape::Box { size: core }
+            }
+            _ => self.shape.clone(),
+        };
+        let plate_mass: f64 = plates.iter().map(|p| p.mass).sum();
+        let geom = shape
             .geom(Element::new("geom"))
             .attr("name", &self.name)
-            .attr("mass", num(self.mass))
+            .attr("mass", num(self.mass - plate_mass))
             .attr("class", "object")
             .attr(
                 "friction",
@@ -214,8 +301,88 @@ impl ObjectSpec {
             body.push(Element::new("freejoint").attr("name", format!("{}_free", self.name)));
         }
         body.push(geom);
+        body.children.extend(plates.iter().enumerate().map(|(i, p)| p.element(self, i)));
         body.children.extend(self.look_elements());
         body
+    }
+
+    /// A compliant object's plates (none for a rigid one).
+    fn plates(&self) -> Vec<PlateSpec> {
+        match (&self.damage, &self.shape) {
+            (
+                Some(DamageModel::WallPlates {
+                    plates,
+                    plate_n_per_m,
+                    damping_n_s_per_m,
+                    ..
+                }),
+                Shape::Cylinder { radius, height },
+            ) => {
+                let n = *plates;
+                // 85 % of the n-gon's side: the plates never touch their neighbours
+                let width = 0.85 * 2.0 * radius * (std::f64::consts::PI / n as f64).tan();
+                (0..n)
+                    .map(|i| {
+                        let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+                        let rc = radius - PLATE_T_M / 2.0;
+                        PlateSpec {
+                            pos: [rc * a.cos(), rc * a.sin(), 0.0],
+                            yaw: a,
+                            half: [PLATE_T_M / 2.0, width / 2.0, height / 2.0 - 0.008],
+                            mass: 0.0005,
+                            stiffness: *plate_n_per_m,
+                            damping: *damping_n_s_per_m,
+                            // ω·dt = √(k / 0.0205 kg) / 600 Hz = 0.52 for 2 N/mm: a stable
+                            // explicit-spring step; the plate's own 0.5 g would give 3.3
+                            armature: 0.02,
+                            travel: PLATE_TRAVEL_M,
+                            pad_feel: true,
+                        }
+                    })
+                    .collect()
+            }
+            (
+                Some(DamageModel::CrushablePack {
+                    damping_n_s_per_m, ..
+                }),
+                Shape::Box { size },
+            ) => {
+                let a = pack_axis(size);
+                [1.0, -1.0]
+                    .iter()
+                    .map(|side| {
+                        let mut pos = [0.0; 3];
+                        pos[a] = side * (size[a] / 2.0 - PLATE_T_M / 2.0);
+                        // a plate spans the face, 1 mm short of the top and bottom so
+                        // that it never bears on the table
+                        let mut half = [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0 - 0.001];
+                        half[a] = PLATE_T_M / 2.0;
+                        PlateSpec {
+                            pos,
+                            // the slide runs along the plate's local -x, inwards
+                            yaw: if a == 0 {
+                                if *side > 0.0 { 0.0 } else { std::f64::consts::PI }
+                            } else if *side > 0.0 {
+                                std::f64::consts::FRAC_PI_2
+                            } else {
+                                -std::f64::consts::FRAC_PI_2
+                            },
+                            half: [half[a], half[1 - a], half[2]],
+                            mass: 0.002,
+                            // the force law is applied by the damage tracker
+                            stiffness: 0.0,
+                            damping: *damping_n_s_per_m,
+                            // ω·dt = √(20 N/mm / 0.052 kg) / 600 Hz = 1.03 at the wafers'
+                            // stiffness, like the pads' own 1.15
+                            armature: 0.05,
+                            travel: PACK_TRAVEL_M,
+                            pad_feel: false,
+                        }
+                    })
+                    .collect()
+            }
+            _ => vec![],
+        }
     }
 
     /// The visual-only geoms of [`ObjectSpec::look`] (class `visual`).
@@ -232,7 +399,7 @@ impl ObjectSpec {
         match (self.look, &self.shape) {
             (Look::Jar, Shape::Cylinder { radius, height }) => {
                 let (r, hz) = (*radius, height / 2.0);
-                vec![
+                let mut out = vec![
                     // a gold screw lid standing 5 mm proud of the glass
                     g(
                         "lid",
@@ -248,15 +415,19 @@ impl ObjectSpec {
                         &[r * 0.9, 0.0008],
                         "0.86 0.72 0.34 1",
                     ),
-                    // a cream paper label round the middle
-                    g(
+                ];
+                if self.plates().is_empty() {
+                    // a cream paper label round the middle (a compliant jar goes
+                    // without: it would hide the wall's dents)
+                    out.push(g(
                         "label",
                         "cylinder",
                         [0.0, 0.0, -0.1 * hz],
                         &[r * 1.006, 0.35 * hz],
                         "0.93 0.9 0.8 1",
-                    ),
-                ]
+                    ));
+                }
+                out
             }
             (Look::Waffle, Shape::Box { size }) => {
                 let (hx, hy, hz) = (size[0] / 2.0, size[1] / 2.0, size[2] / 2.0);
@@ -298,5 +469,80 @@ impl ObjectSpec {
             }
             _ => vec![],
         }
+    }
+}
+
+/// Thickness (m) of a compliant object's plates.
+const PLATE_T_M: f64 = 0.002;
+
+/// The axis (0: x, 1: y) across a pack's narrower horizontal width: its plates' normal.
+fn pack_axis(size: &[f64; 3]) -> usize {
+    if size[1] <= size[0] { 1 } else { 0 }
+}
+
+/// One plate of a compliant object, in the object's frame.
+struct PlateSpec {
+    /// Centre (m).
+    pos: [f64; 3],
+    /// Rotation about z (rad) that turns the plate's local +x outwards.
+    yaw: f64,
+    /// Half sizes (m): thickness, width, height.
+    half: [f64; 3],
+    mass: f64,
+    /// Joint spring (N/m).
+    stiffness: f64,
+    /// Joint damping (N·s/m).
+    damping: f64,
+    /// Joint armature (kg), for a stable step.
+    armature: f64,
+    /// Inward travel (m) before the core.
+    travel: f64,
+    /// Takes the pad's contact feel at a higher priority with `condim` 3 (half the
+    /// rows of the pads' `condim` 6), else the pad's priority decides.
+    pad_feel: bool,
+}
+
+impl PlateSpec {
+    /// The plate's body `{object}_plate{i}` with its slide joint and geom of that name.
+    fn element(&self, o: &ObjectSpec, i: usize) -> Element {
+        let name = format!("{}_plate{i}", o.name);
+        let mut geom = Element::new("geom")
+            .attr("name", &name)
+            .attr("class", "object")
+            .attr("type", "box")
+            .attr("size", nums(&self.half))
+            .attr("mass", num(self.mass))
+            // contype 2 / conaffinity 5: no contacts between plates (their core, their
+            // parent, is excluded by MuJoCo's parent filter)
+            .attr("contype", "2")
+            .attr("conaffinity", "5")
+            .attr("rgba", nums(&o.rgba));
+        if self.pad_feel {
+            geom = geom
+                .attr("condim", "3")
+                .attr("priority", "2")
+                .attr("friction", crate::scene::PAD_CONTACT[0])
+                .attr("solref", crate::scene::PAD_CONTACT[1])
+                .attr("solimp", crate::scene::PAD_CONTACT[2]);
+        } else {
+            geom = geom.attr("friction", nums(&[o.friction, 0.005, o.rolling_friction]));
+        }
+        Element::new("body")
+            .attr("name", &name)
+            .attr("pos", nums(&self.pos))
+            .attr("euler", format!("0 0 {}", num(self.yaw)))
+            .child(
+                Element::new("joint")
+                    .attr("name", &name)
+                    .attr("type", "slide")
+                    .attr("axis", "-1 0 0")
+                    .attr("stiffness", num(self.stiffness))
+                    .attr("springref", "0")
+                    .attr("damping", num(self.damping))
+                    .attr("armature", num(self.armature))
+                    .attr("limited", "true")
+                    .attr("range", nums(&[-0.0005, self.travel])),
+            )
+            .child(geom)
     }
 }

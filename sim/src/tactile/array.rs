@@ -88,8 +88,9 @@ impl TactileArray {
         })
     }
 
-    /// Gives the skin the surface relief of these geoms (by name), which the
-    /// scenario's objects declare (`surface`).
+    /// Gives the skin the surface relief of these objects (by name: the geom of that
+    /// name and the box geoms of its body and the bodies below, a compliant object's
+    /// plates), which the scenario's objects declare (`surface`).
     pub fn with_surfaces(
         mut self,
         twin: &Twin,
@@ -101,7 +102,12 @@ impl TactileArray {
                 message,
             })?;
             let g = object_id(twin.model(), MjtObjBase::mjOBJ_GEOM, name)?;
-            self.surfaces.push((g, *relief));
+            let m = twin.model();
+            for g in twin.object_geoms(m.geom_bodyid()[g] as usize) {
+                if m.geom_type()[g] == MjtGeomBase::mjGEOM_BOX {
+                    self.surfaces.push((g, *relief));
+                }
+            }
         }
         Ok(self)
     }

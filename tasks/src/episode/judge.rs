@@ -31,14 +31,26 @@ impl Episode {
             Some(c) => self.lid_angle(c)? > LID_OPEN,
             None => true,
         };
-        let reason = if damaged {
+        // the earlier failure names the episode: a jar that slipped out of a weak grip
+        // and was dented as the fingers dragged it failed by the slip
+        let damaged_first = state.as_ref().is_some_and(|s| {
+            s.failed_at
+                .is_none_or(|t| self.lost_at.is_none_or(|lost| t <= lost))
+        });
+        let damage_reason = || {
             state
-                .and_then(|s| s.reason)
+                .as_ref()
+                .and_then(|s| s.reason.clone())
                 .unwrap_or_else(|| "damaged".into())
+        };
+        let reason = if damaged && damaged_first {
+            damage_reason()
         } else if drop {
             "dropped before release".into()
         } else if slip {
             "slipped in the grasp".into()
+        } else if damaged {
+            damage_reason()
         } else if !lid_open {
             "the carton was not opened".into()
         } else if !inside {

@@ -80,6 +80,8 @@ pub struct Episode {
     /// Closing offset of the right gripper's executed target (servo rad, > 0 is
     /// tighter); the record keeps the commanded target.
     grip_offset: f64,
+    /// When the held object first slipped or left the grasp (s of twin time).
+    lost_at: Option<f64>,
 }
 
 /// A look at the twin at the start of every control tick (tick index from 0), before

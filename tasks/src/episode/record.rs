@@ -70,6 +70,14 @@ impl Episode {
         rec
     }
 
+    /// Notes that the held object slipped or left the grasp now (the first time
+    /// counts): the judge names the earlier of this and the object's damage.
+    pub fn note_loss(&mut self) {
+        if self.lost_at.is_none() {
+            self.lost_at = Some(self.twin.time());
+        }
+    }
+
     /// Notes an event at the current tick in the recording (no-op when not recording).
     pub fn note_event(&mut self, kind: &str, detail: impl Into<String>) {
         let frame = self.ticks.saturating_sub(1);

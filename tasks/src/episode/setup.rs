@@ -97,6 +97,7 @@ impl Episode {
             hook: None,
             exec_noise: None,
             grip_offset: 0.0,
+            lost_at: None,
         })
     }
 
@@ -130,7 +131,10 @@ fn scale_strength(d: &mut haptic_sim::damage::DamageModel, k: f64) {
     use haptic_sim::damage::DamageModel::*;
     match d {
         Brittle { strength_n, .. } => *strength_n *= k,
-        Crushable { crack_n, .. } => *crack_n *= k,
+        Crushable { crack_n, .. } | CrushablePack { crack_n, .. } => *crack_n *= k,
+        // the wall creases later or sooner: the onset sets both its elastic limit and,
+        // with the plastic share, the squeeze that dents it past tolerance
+        WallPlates { onset_m, .. } => *onset_m *= k,
         ElasticPlastic { yield_n, .. } => *yield_n *= k,
     }
 }

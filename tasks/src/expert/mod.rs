@@ -167,13 +167,16 @@ pub fn run_expert_perturbed(
     run.phase("reach");
     run.move_joints_to(pre)?;
     run.phase("approach");
-    let palm = [
-        run.ep
-            .twin
-            .id(MjtObjBase::mjOBJ_GEOM, "right_gripper_rail")?,
-        run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, &obj.name)?,
-    ];
-    run.move_at(grasp, false, SPEED, Some(palm))?;
+    let rail = run
+        .ep
+        .twin
+        .id(MjtObjBase::mjOBJ_GEOM, "right_gripper_rail")?;
+    let object = run.ep.twin.id(MjtObjBase::mjOBJ_GEOM, &obj.name)?;
+    let object = run
+        .ep
+        .twin
+        .object_geoms(run.ep.twin.model().geom_bodyid()[object] as usize);
+    run.move_at(grasp, false, SPEED, Some((rail, &object)))?;
     // grasp: close until the pads carry the force goal (or the fault's squeeze)
     run.phase("grasp");
     let mut settled = 0;

@@ -104,14 +104,15 @@ impl Run {
         self.move_at(goal, holding, SPEED, None)
     }
 
-    /// [`Self::move_to`] at `speed` (m/s); with `palm = [palm geom, object geom]` the
-    /// move ends early once the palm comes within [`PALM_CLEARANCE_M`] of the object.
+    /// [`Self::move_to`] at `speed` (m/s); with `palm = (palm geom, the object's
+    /// geoms)` the move ends early once the palm comes within [`PALM_CLEARANCE_M`] of
+    /// the object (the nearest of its geoms: a compliant object's plates).
     pub(super) fn move_at(
         &mut self,
         goal: [f64; 3],
         holding: bool,
         speed: f64,
-        palm: Option<[usize; 2]>,
+        palm: Option<(usize, &[usize])>,
     ) -> Result<()> {
         let start = match self.aimed {
             Some(p) if self.noisy => p,
@@ -136,8 +137,11 @@ impl Run {
             if self.ep.timed_out() {
                 break;
             }
-            if let Some([a, b]) = palm {
-                let gap = self.ep.twin.data_mut().geom_distance(a, b, 0.05, None);
+            if let Some((a, object)) = palm {
+                let gap = object
+                    .iter()
+                    .map(|&b| self.ep.twin.data_mut().geom_distance(a, b, 0.05, None))
+                    .fold(f64::INFINITY, f64::min);
                 if gap < PALM_CLEARANCE_M {
                     if std::env::var_os("HAPTIC_TWIN_DEBUG_EXPERT").is_some() {
                         eprintln!("approach: palm {gap:.4} m from the object at {k}/{ticks}");
