@@ -78,6 +78,7 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
     let twin_rate = steps as f64 / twin_s;
     let pads = pads_on_off(seconds)?;
     let rerun = crate::bench_rerun::rerun_overhead(crate::bench_rerun::rounds_for(seconds))?;
+    let objects = crate::bench_objects::compliant_cost(crate::bench_rerun::rounds_for(seconds))?;
     let report = json!({
         "steps_per_round": steps,
         "rounds": ROUNDS,
@@ -90,6 +91,7 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
         },
         "tactile": pads,
         "rerun_logging": rerun,
+        "compliant_objects": objects,
     });
     if as_json {
         say!("{}", serde_json::to_string_pretty(&report)?);
@@ -125,6 +127,19 @@ pub fn run(as_json: bool, seconds: f64) -> Result<()> {
                 report["rerun_logging"]["rrd_bytes"]
             ),
             None => say!("rerun logging overhead: skipped (built without the `rerun` feature)"),
+        }
+        say!(
+            "compliant objects, one clean expert episode (20 physics steps a tick) against its rigid counterpart:"
+        );
+        for task in ["jar", "waffles"] {
+            let o = &report["compliant_objects"][task];
+            let f = |k: &str| o[k].as_f64().unwrap_or(f64::NAN);
+            say!(
+                "  {task:<8} compliant {:>6.1} us/step, rigid {:>6.1} us/step: time ratio {:.3}",
+                f("compliant_us_per_physics_step"),
+                f("rigid_us_per_physics_step"),
+                f("compliant_over_rigid_time_ratio")
+            );
         }
     }
     Ok(())

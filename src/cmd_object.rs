@@ -21,6 +21,10 @@ const PAD_MU: f64 = 1.2;
 /// finger at most on the real rig.
 const LEROBOT_LIMIT_N: f64 = 0.5 * squeeze::STALL_FORCE_N;
 
+/// Top of the tactile maps' colour scale (N per taxel): 5 N spread over a patch puts
+/// 0.1-0.5 N on a taxel, which the sensor's 9 N scale would show all blue.
+const TACTILE_SCALE_N: f32 = 0.5;
+
 /// Arguments of `object probe`.
 #[derive(clap::Args)]
 pub struct ProbeArgs {
@@ -100,14 +104,17 @@ pub fn probe(args: &ProbeArgs) -> Result<()> {
         let sq = squeeze::squeeze(&object, &opts, unit_m)
             .with_context(|| format!("squeezing `{}` of {name}", object.name))?;
         let probed = summarise(&scenario, &object, &sq);
-        write_csv(&args.out.join(format!("{}-squeeze.csv", scenario.name)), &sq)?;
+        write_csv(
+            &args.out.join(format!("{}-squeeze.csv", scenario.name)),
+            &sq,
+        )?;
         if let Some(maps) = &sq.tactile {
             let title = format!(
-                "{}: both pads at {:.0} N (N per taxel)",
+                "{}: both pads at {:.0} N (N per taxel, scale to {TACTILE_SCALE_N} N)",
                 object.name, opts.tactile_at_n
             );
             let path = args.out.join(format!("{}-tactile.png", scenario.name));
-            haptic_viz::tactile_view::write_png(maps, &title, 1.0, &path)?;
+            haptic_viz::tactile_view::write_png(maps, &title, TACTILE_SCALE_N, &path)?;
         }
         panels.push(panel(&object, &sq, &probed));
         if !args.json {
@@ -154,9 +161,7 @@ fn summarise(scenario: &Scenario, object: &ObjectSpec, sq: &Squeeze) -> Probed {
         hold_n: window.as_ref().map(|w| w.hold_n),
         hold_units: window.as_ref().map(|w| units(w.hold_m)),
         damage_n: window.as_ref().and_then(|w| w.damage_n),
-        damage_mm: sq
-            .failure
-            .map(|i| sq.samples[i].deflection_m * 1e3),
+        damage_mm: sq.failure.map(|i| sq.samples[i].deflection_m * 1e3),
         damage_units: window.as_ref().and_then(|w| w.damage_m.map(units)),
         window_units: window.as_ref().and_then(|w| w.width_m().map(units)),
         window_n: window
@@ -169,7 +174,10 @@ fn summarise(scenario: &Scenario, object: &ObjectSpec, sq: &Squeeze) -> Probed {
 }
 
 fn print(p: &Probed, object: &ObjectSpec) {
-    println!("== {} ({}): squeezed across between two pads", p.object, p.scenario);
+    println!(
+        "== {} ({}): squeezed across between two pads",
+        p.object, p.scenario
+    );
     let reference = object.reference.as_ref();
     let ref_at = |mm: f64| -> Option<f64> {
         let r = reference?;
@@ -256,7 +264,10 @@ fn panel(object: &ObjectSpec, sq: &Squeeze, p: &Probed) -> ForcePanel {
         }
         _ => format!("no damage reached: window unbounded{rigid}"),
     };
-    let mut levels = vec![(format!("LeRobot limit {LEROBOT_LIMIT_N:.1} N"), LEROBOT_LIMIT_N)];
+    let mut levels = vec![(
+        format!("LeRobot limit {LEROBOT_LIMIT_N:.1} N"),
+        LEROBOT_LIMIT_N,
+    )];
     if let Some(h) = p.hold_n {
         levels.push((format!("loosest hold {h:.1} N"), h));
     }

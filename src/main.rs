@@ -16,6 +16,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod bench_objects;
 mod bench_rerun;
 mod cmd_dataset;
 mod cmd_eval;

@@ -50,7 +50,9 @@ pub use journal::Journal;
 pub use runner::{FailureKind, LoopConfig, Mode, RoundTrip, TrialResult, TrialRun, TrialTiming};
 pub use sensor::Sensor;
 pub use spec::{Driver, PolicyMaker, PolicySpec};
-pub use stats::{PairedTest, RankSpread, Z_95, kendall_tau_b, mcnemar_exact, tau_b_spread, wilson};
+pub use stats::{
+    PairedTest, RankSpread, Z_95, kendall_tau_b, mcnemar_exact, mmrv, pearson, tau_b_spread, wilson,
+};
 pub use summary::{Cell, EvalReport, PairedRow, PolicyMean, Settings, Timing};
 
 pub use crate::error::{EvalError, Result};

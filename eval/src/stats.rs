@@ -101,6 +101,49 @@ pub fn kendall_tau_b(a: &[f64], b: &[f64]) -> f64 {
     if denom == 0.0 { 0.0 } else { (c - d) / denom }
 }
 
+/// SimplerEnv's Mean Maximum Rank Violation (Li et al., "Evaluating Real-World Robot
+/// Manipulation Policies in Simulation", 2024) between simulated and real success
+/// rates of the same policies: for each policy the largest real-rate gap to another
+/// policy that the simulation orders the other way, averaged over the policies. 0 when
+/// the simulation orders every pair as the real robot does; in rate units (0..1).
+pub fn mmrv(sim: &[f64], real: &[f64]) -> f64 {
+    let n = sim.len().min(real.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let worst = |i: usize| {
+        (0..n)
+            .filter(|&j| (sim[i] < sim[j]) != (real[i] < real[j]))
+            .map(|j| (real[i] - real[j]).abs())
+            .fold(0.0, f64::max)
+    };
+    (0..n).map(worst).sum::<f64>() / n as f64
+}
+
+/// Pearson's correlation of two lists; `None` when either is constant (a task every
+/// policy passes or fails has no correlation to give).
+pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return None;
+    }
+    let (ma, mb) = (
+        a[..n].iter().sum::<f64>() / n as f64,
+        b[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (x, y) = (a[i] - ma, b[i] - mb);
+        sab += x * y;
+        saa += x * x;
+        sbb += y * y;
+    }
+    if saa < 1e-15 || sbb < 1e-15 {
+        return None;
+    }
+    Some(sab / (saa * sbb).sqrt())
+}
+
 /// How far chance alone moves a ranking: τ-b of rows' mean success rates against a
 /// reference ranking, over tables redrawn from the measured one.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -279,5 +322,23 @@ mod tests {
             [2, 8, 14, 20].iter().map(|&k| vec![(k, 20); 3]).collect();
         let s = tau_b_spread(&apart, &[1.0, 2.0, 3.0, 4.0], 0.6, 2000, 3);
         assert!(s.share_at_least > 0.99, "{s:?}");
+    }
+
+    #[test]
+    fn mmrv_counts_the_largest_real_gap_the_simulation_orders_the_other_way() {
+        // same order: no violation
+        assert_eq!(mmrv(&[0.1, 0.5, 0.9], &[0.2, 0.4, 0.8]), 0.0);
+        // the order reversed: every pair is a violation, each policy's largest real gap
+        // counts: 0.6 (policy 0 to 2), 0.4 (1 to 2), 0.6 (2 to 0)
+        let m = mmrv(&[0.9, 0.5, 0.1], &[0.2, 0.4, 0.8]);
+        assert!((m - (0.6 + 0.4 + 0.6) / 3.0).abs() < 1e-12, "{m}");
+    }
+
+    #[test]
+    fn pearson_is_one_for_a_line_and_undefined_for_a_constant() {
+        let r = pearson(&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.5]).unwrap();
+        assert!(r > 0.99 && r <= 1.0);
+        assert!((pearson(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]).unwrap() + 1.0).abs() < 1e-12);
+        assert_eq!(pearson(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
     }
 }

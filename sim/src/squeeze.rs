@@ -108,9 +108,7 @@ impl Default for SqueezeOptions {
 /// The object's half width across the squeeze (world y) when turned by `yaw`.
 fn half_width(shape: &Shape, yaw: f64) -> f64 {
     match shape {
-        Shape::Box { size } => {
-            0.5 * (size[0] * yaw.sin().abs() + size[1] * yaw.cos().abs())
-        }
+        Shape::Box { size } => 0.5 * (size[0] * yaw.sin().abs() + size[1] * yaw.cos().abs()),
         Shape::Sphere { radius } => *radius,
         Shape::Cylinder { radius, .. } | Shape::Capsule { radius, .. } => *radius,
         Shape::Ellipsoid { radii } => {
@@ -244,7 +242,10 @@ pub fn squeeze(object: &ObjectSpec, opts: &SqueezeOptions, unit_m: f64) -> Resul
     let fingers = [qadr("right_finger_a")?, qadr("right_finger_b")?];
     let pads = [qadr("right_finger_a_pad")?, qadr("right_finger_b_pad")?];
     let pad_a = twin.id(MjtObjBase::mjOBJ_GEOM, "right_finger_a_pad")?;
-    let pads_geoms = [pad_a, twin.id(MjtObjBase::mjOBJ_GEOM, "right_finger_b_pad")?];
+    let pads_geoms = [
+        pad_a,
+        twin.id(MjtObjBase::mjOBJ_GEOM, "right_finger_b_pad")?,
+    ];
     let body = twin.model().geom_bodyid()[twin.id(MjtObjBase::mjOBJ_GEOM, &object.name)?];
     let object_geoms = twin.object_geoms(body as usize);
     let width = 2.0 * half_width(&object.shape, opts.yaw);

@@ -114,7 +114,11 @@ fn the_jar_springs_back_below_its_crease_onset() {
     assert!(sq.failure.is_none());
     assert_eq!(sq.state.residual_m, 0.0, "{:?}", sq.state);
     // it did give: millimetres, not the rigid cylinder's hundredths
-    let deepest = sq.samples.iter().map(|s| s.deflection_m).fold(0.0, f64::max);
+    let deepest = sq
+        .samples
+        .iter()
+        .map(|s| s.deflection_m)
+        .fold(0.0, f64::max);
     assert!(deepest > 0.0015, "{:.2} mm", deepest * 1e3);
 }
 
@@ -127,7 +131,12 @@ fn a_jar_turned_by_half_a_plate_dents_later_but_still_inside_the_limit() {
     };
     let turned = squeeze(&jar(), &turned, UNIT_M).unwrap();
     let f = |s: &haptic_sim::squeeze::Squeeze| s.samples[s.failure.unwrap()].force_n;
-    assert!(f(&turned) >= f(&face_on) - 0.5, "{} vs {}", f(&turned), f(&face_on));
+    assert!(
+        f(&turned) >= f(&face_on) - 0.5,
+        "{} vs {}",
+        f(&turned),
+        f(&face_on)
+    );
     assert!(f(&turned) < 29.4);
 }
 
@@ -137,7 +146,11 @@ fn the_waffle_pack_cracks_at_its_load_then_drops_and_keeps_a_set() {
     let f = sq.failure.expect("a 40 N squeeze must crack the pack");
     let at = &sq.samples[f];
     assert_eq!(at.integrity, Integrity::Broken);
-    assert!((at.force_n - 15.0).abs() < 1.0, "cracked at {:.1} N", at.force_n);
+    assert!(
+        (at.force_n - 15.0).abs() < 1.0,
+        "cracked at {:.1} N",
+        at.force_n
+    );
     // the sourced deflection at the crack: about 2.4 mm across, range 1.5-3.5
     let mm = at.deflection_m * 1e3;
     assert!((1.5..=3.5).contains(&mm), "cracked at {mm:.2} mm");
@@ -209,5 +222,8 @@ fn a_compliant_damage_model_needs_its_shape() {
     let err = squeeze(&bad, &SqueezeOptions::default(), UNIT_M)
         .unwrap_err()
         .to_string();
-    assert!(err.contains("wall_plates") && err.contains("cylinder"), "{err}");
+    assert!(
+        err.contains("wall_plates") && err.contains("cylinder"),
+        "{err}"
+    );
 }

@@ -26,7 +26,10 @@ use haptic_tasks::generate;
 use haptic_training::TrainOptions;
 
 pub use tables::{ABLATION_CHART, PAPER_ABLATION};
-use tables::{ablation_bars, async_setting, cell_text, mean_pct, spread_text, tau_spreads};
+use tables::{
+    ablation_bars, async_setting, cell_text, mean_pct, sim_to_real, sim_to_real_text, spread_text,
+    tau_spreads,
+};
 
 /// What to run: the command line's `reproduce` arguments.
 #[derive(Debug, Clone, PartialEq)]
@@ -387,12 +390,23 @@ pub fn run(a: &ReproduceOptions, progress: &dyn Progress) -> Result<Reproduced> 
     }
     let tau = kendall_tau_b(&ours, &theirs);
     let (spread, paper_self) = tau_spreads(&rows, &theirs);
+    let rates: [[f64; 3]; 4] = rows.map(|(_, r, k)| {
+        let c = r.counts(k);
+        std::array::from_fn(|t| {
+            c.get(t)
+                .copied()
+                .flatten()
+                .map_or(f64::NAN, |(s, n)| s as f64 / n.max(1) as f64)
+        })
+    });
+    let agreement = sim_to_real(&rates);
     haptic_viz::chart::write_bars_png(&ablation_bars(&rows, tau), &out.join(ABLATION_CHART))
         .with_context(|| format!("writing {}", out.join(ABLATION_CHART).display()))?;
     md.push_str(&format!("\n![ours beside the paper]({ABLATION_CHART})\n"));
     md.push_str(&format!(
-        "\nRank agreement of the four rows' means with the paper's: Kendall τ-b = {tau:.3}. {}\n\nDistillation: {} samples (teacher chunks sampled for {}); student vs teacher chunk MSE on held-out episodes {:.3} before Stage 3, {:.3} after; validation flow-matching loss {:.4}.\n\nReward: {} episodes, {} holding steps, {} slip steps.\n\nFull reports: `eval-sync/`, `eval-async/`. Wall time {:.0} s.\n",
+        "\nRank agreement of the four rows' means with the paper's: Kendall τ-b = {tau:.3}. {}\n\n{}\n\nDistillation: {} samples (teacher chunks sampled for {}); student vs teacher chunk MSE on held-out episodes {:.3} before Stage 3, {:.3} after; validation flow-matching loss {:.4}.\n\nReward: {} episodes, {} holding steps, {} slip steps.\n\nFull reports: `eval-sync/`, `eval-async/`. Wall time {:.0} s.\n",
         spread_text(&spread, &paper_self),
+        sim_to_real_text(&agreement),
         distill.samples,
         distill.targets,
         distill.val_mse_vs_teacher_before,
@@ -426,6 +440,7 @@ pub fn run(a: &ReproduceOptions, progress: &dyn Progress) -> Result<Reproduced> 
         "kendall_tau_b": tau,
         "kendall_tau_b_spread": spread,
         "paper_self_agreement": paper_self,
+        "sim_to_real": agreement,
         "distill": distill,
     });
     write(out, "reproduce.md", md.as_bytes())?;

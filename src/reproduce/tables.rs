@@ -1,7 +1,7 @@
 //! The tables and the chart of a reproduce run: cells as text, means, Kendall τ-b's
 //! spread under chance, and the ablation beside the paper's.
 
-use haptic_eval::{EvalReport, LoopConfig, RankSpread, Z_95, tau_b_spread, wilson};
+use haptic_eval::{EvalReport, LoopConfig, RankSpread, Z_95, mmrv, pearson, tau_b_spread, wilson};
 use haptic_viz::chart::{Bar, Bars};
 
 use super::ReproduceOptions;
@@ -119,4 +119,86 @@ pub(super) fn async_setting(a: &ReproduceOptions) -> String {
         return String::new();
     }
     format!("; async rows: {}", parts.join(", "))
+}
+
+/// Sim-to-real agreement as SimplerEnv reports it, over the paper's ablation cells:
+/// per task, MMRV and Pearson's r between the four rows' success rates in the twin and
+/// on the paper's robot, their means over the tasks, and both over all twelve cells.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SimToReal {
+    /// Per task (jar, waffles, egg): (MMRV, Pearson r; `None` when a side is constant).
+    pub per_task: Vec<(f64, Option<f64>)>,
+    /// MMRV averaged over the tasks.
+    pub mean_mmrv: f64,
+    /// Pearson r averaged over the tasks that have one.
+    pub mean_pearson: Option<f64>,
+    /// Pearson r over the twelve cells pooled.
+    pub pooled_pearson: Option<f64>,
+}
+
+/// [`SimToReal`] of `ours[row][task]`, success rates in 0..1, against the paper's.
+pub fn sim_to_real(ours: &[[f64; 3]; 4]) -> SimToReal {
+    let real: Vec<[f64; 3]> = PAPER_ABLATION
+        .iter()
+        .map(|(_, p, _)| p.map(|k| f64::from(k) / 20.0))
+        .collect();
+    let per_task: Vec<(f64, Option<f64>)> = (0..3)
+        .map(|t| {
+            let s: Vec<f64> = ours.iter().map(|r| r[t]).collect();
+            let r: Vec<f64> = real.iter().map(|r| r[t]).collect();
+            (mmrv(&s, &r), pearson(&s, &r))
+        })
+        .collect();
+    let rs: Vec<f64> = per_task.iter().filter_map(|p| p.1).collect();
+    let flat_s: Vec<f64> = ours.iter().flatten().copied().collect();
+    let flat_r: Vec<f64> = real.iter().flatten().copied().collect();
+    SimToReal {
+        mean_mmrv: per_task.iter().map(|p| p.0).sum::<f64>() / 3.0,
+        mean_pearson: (!rs.is_empty()).then(|| rs.iter().sum::<f64>() / rs.len() as f64),
+        pooled_pearson: pearson(&flat_s, &flat_r),
+        per_task,
+    }
+}
+
+/// [`SimToReal`] as a paragraph of `reproduce.md`.
+pub(super) fn sim_to_real_text(s: &SimToReal) -> String {
+    let r = |v: Option<f64>| {
+        v.map_or("undefined (a side is constant)".into(), |v| {
+            format!("{v:.2}")
+        })
+    };
+    let tasks: Vec<String> = ["jar", "waffles", "egg"]
+        .iter()
+        .zip(&s.per_task)
+        .map(|(t, (m, p))| format!("{t} MMRV {m:.3}, r {}", r(*p)))
+        .collect();
+    format!(
+        "Sim-to-real agreement over the ablation's cells, as SimplerEnv reports it (MMRV: 0 when every pair of rows is ordered as on the real robot, in success-rate units; Pearson r): {}; mean MMRV {:.3}, mean r {}; r over the twelve cells {}. Reported, not fitted: no parameter of the twin was chosen by its effect on them.",
+        tasks.join("; "),
+        s.mean_mmrv,
+        r(s.mean_pearson),
+        r(s.pooled_pearson)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_against_itself_agrees_perfectly() {
+        let own: Vec<[f64; 3]> = PAPER_ABLATION
+            .iter()
+            .map(|(_, p, _)| p.map(|k| f64::from(k) / 20.0))
+            .collect();
+        let s = sim_to_real(&[own[0], own[1], own[2], own[3]]);
+        assert_eq!(s.mean_mmrv, 0.0);
+        assert!((s.pooled_pearson.unwrap() - 1.0).abs() < 1e-12);
+        // a twin at the ceiling on one task has no correlation there
+        let mut ceiling = [own[0], own[1], own[2], own[3]];
+        for row in &mut ceiling {
+            row[0] = 1.0;
+        }
+        assert_eq!(sim_to_real(&ceiling).per_task[0].1, None);
+    }
 }

@@ -43,10 +43,10 @@ fn expert_succeeds_on_at_least_19_of_20_seeds_per_task() {
 }
 
 #[test]
-fn over_squeeze_presses_to_the_torque_limit_and_breaks_the_waffles() {
+fn over_squeeze_presses_to_the_torque_limit_and_damages_the_jar_and_the_waffles() {
     // LeRobot's 50 % gripper torque: at most 29.4 N a pad. That cracks the waffles
-    // (10-20 N) every time, but only the weakest eggs (27-45 N) and no jar (a dent of
-    // 0.2-0.5 mm past its 20-30 N yield, under the 1 mm tolerance)
+    // (10-20 N) and dents the jar's wall past 1 mm (14-20 N) every time, but breaks only
+    // the weakest eggs (27-45 N)
     for task in TASKS {
         let o = outcomes(task, Fault::OverSqueeze);
         assert!(
@@ -64,12 +64,12 @@ fn over_squeeze_presses_to_the_torque_limit_and_breaks_the_waffles() {
                 .filter(|o| o.damage)
                 .all(|o| o.damage_trace.iter().any(|d| *d >= 1.0))
         );
-        if task == "waffles" {
+        if task != "egg" {
             let damaged = o.iter().filter(|o| o.damage).count();
             assert!(damaged >= 18, "{task}: only {damaged}/20 damaged");
             assert!(
                 o.iter().all(|o| !o.success),
-                "{task}: a crushed pack succeeded"
+                "{task}: a crushed or dented object succeeded"
             );
         }
     }
@@ -81,6 +81,17 @@ fn under_grip_slips_or_drops_and_is_never_a_success() {
         let o = outcomes(task, Fault::UnderGrip);
         let lost = o.iter().filter(|o| o.slip || o.drop).count();
         assert!(lost >= 18, "{task}: only {lost}/20 slipped or dropped");
+        // the earlier failure names the episode: a jar dented as the fingers drag it
+        // after it slipped out failed by the slip
+        let named = o
+            .iter()
+            .filter(|o| o.reason.starts_with("dropped") || o.reason.starts_with("slipped"))
+            .count();
+        assert!(
+            named >= 18,
+            "{task}: {named}/20 named by their slip or drop: {:?}",
+            o.iter().map(|o| &o.reason).collect::<Vec<_>>()
+        );
         assert!(
             o.iter().all(|o| !o.success),
             "{task}: a faulty episode was labelled success"

@@ -157,7 +157,13 @@ fn panel(root: &Area, x0: u32, p: &ForcePanel) -> Result<()> {
     for (k, (label, col)) in entries.iter().enumerate() {
         let y = y0 + 16 * k as i32;
         let x = (x0 + LEFT) as i32;
-        root.draw(&canvas::block(x, y - 1, x + 18, y + 2, [col.0, col.1, col.2]))?;
+        root.draw(&canvas::block(
+            x,
+            y - 1,
+            x + 18,
+            y + 2,
+            [col.0, col.1, col.2],
+        ))?;
         root.draw(&Label::new(
             label,
             (x + 24, y),

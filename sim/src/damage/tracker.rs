@@ -201,10 +201,7 @@ impl DamageTracker {
         self.prev_vel = Vector3::new(v[3], v[4], v[5]);
         s.deflection_m = {
             let q = twin.data().qpos();
-            self.plates
-                .iter()
-                .map(|p| q[p.qpos])
-                .fold(0.0, f64::max)
+            self.plates.iter().map(|p| q[p.qpos]).fold(0.0, f64::max)
         };
         if let DamageModel::CrushablePack { .. } = self.model {
             // the pack's own force law runs whether or not it is broken

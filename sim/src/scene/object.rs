@@ -301,7 +301,8 @@ impl ObjectSpec {
             body.push(Element::new("freejoint").attr("name", format!("{}_free", self.name)));
         }
         body.push(geom);
-        body.children.extend(plates.iter().enumerate().map(|(i, p)| p.element(self, i)));
+        body.children
+            .extend(plates.iter().enumerate().map(|(i, p)| p.element(self, i)));
         body.children.extend(self.look_elements());
         body
     }
@@ -361,7 +362,11 @@ impl ObjectSpec {
                             pos,
                             // the slide runs along the plate's local -x, inwards
                             yaw: if a == 0 {
-                                if *side > 0.0 { 0.0 } else { std::f64::consts::PI }
+                                if *side > 0.0 {
+                                    0.0
+                                } else {
+                                    std::f64::consts::PI
+                                }
                             } else if *side > 0.0 {
                                 std::f64::consts::FRAC_PI_2
                             } else {
