@@ -61,7 +61,7 @@ pub fn compliant_cost(rounds: usize) -> Result<serde_json::Value> {
             tr.push(r);
             ratio.push(c / r);
         }
-        let m = |v: Vec<f64>| crate::bench::median(v);
+        let m = |v: Vec<f64>| haptic_common::stats::median(&v).unwrap_or(f64::NAN);
         let physics_steps = ticks as f64 * 20.0;
         let (c, r) = (m(tc), m(tr));
         out.insert(

@@ -132,8 +132,8 @@ pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
         b[..n].iter().sum::<f64>() / n as f64,
     );
     let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for i in 0..n {
-        let (x, y) = (a[i] - ma, b[i] - mb);
+    for (x, y) in a[..n].iter().zip(&b[..n]) {
+        let (x, y) = (x - ma, y - mb);
         sab += x * y;
         saa += x * x;
         sbb += y * y;

@@ -294,7 +294,7 @@ pub fn squeeze(object: &ObjectSpec, opts: &SqueezeOptions, unit_m: f64) -> Resul
             .unwrap_or_else(intact);
         // every 5th step, and the step the object fails on
         let failing = out.failure.is_none() && state.integrity != Integrity::Intact;
-        if step % 5 != 0 && !failing {
+        if !step.is_multiple_of(5) && !failing {
             continue;
         }
         let penetration = pad_penetration(&twin, pads_geoms, &object_geoms);

@@ -187,7 +187,7 @@ impl DamageModel {
                     return Err(bad("onset_m", onset_m, "0 < x < 0.006"));
                 }
                 share("plastic_share", plastic_share)?;
-                if !(tolerance_m >= 0.0 && tolerance_m < PLATE_TRAVEL_M) {
+                if !(0.0..PLATE_TRAVEL_M).contains(&tolerance_m) {
                     return Err(bad("tolerance_m", tolerance_m, "0 <= x < 0.006"));
                 }
             }
@@ -201,7 +201,7 @@ impl DamageModel {
                 concentrated_factor,
                 damping_n_s_per_m,
             } => {
-                if !(takeup_m >= 0.0 && takeup_m < PACK_TRAVEL_M) {
+                if !(0.0..PACK_TRAVEL_M).contains(&takeup_m) {
                     return Err(bad("takeup_m", takeup_m, "0 <= x < 0.004"));
                 }
                 positive("takeup_n_per_m", takeup_n_per_m)?;

@@ -218,22 +218,24 @@ impl ObjectSpec {
         if let Some(d) = &self.damage {
             d.validate().map_err(|e| bad(e.to_string()))?;
             match (d, &self.shape) {
-                (DamageModel::WallPlates { .. }, Shape::Cylinder { radius, height }) => {
-                    if *radius < 0.015 || *height < 0.03 {
-                        return Err(bad(format!(
-                            "wall plates need a cylinder at least 15 mm in radius and 30 mm tall, not {:.1} x {:.1} mm",
-                            radius * 1e3,
-                            height * 1e3
-                        )));
-                    }
+                (DamageModel::WallPlates { .. }, Shape::Cylinder { radius, height })
+                    if *radius < 0.015 || *height < 0.03 =>
+                {
+                    return Err(bad(format!(
+                        "wall plates need a cylinder at least 15 mm in radius and 30 mm tall, not {:.1} x {:.1} mm",
+                        radius * 1e3,
+                        height * 1e3
+                    )));
                 }
-                (DamageModel::CrushablePack { .. }, Shape::Box { size }) => {
-                    if size[0].min(size[1]) < 0.02 || size[2] < 0.01 {
-                        return Err(bad(format!(
-                            "a crushable pack needs a box at least 20 mm wide and 10 mm tall, not {size:?} m"
-                        )));
-                    }
+                (DamageModel::CrushablePack { .. }, Shape::Box { size })
+                    if size[0].min(size[1]) < 0.02 || size[2] < 0.01 =>
+                {
+                    return Err(bad(format!(
+                        "a crushable pack needs a box at least 20 mm wide and 10 mm tall, not {size:?} m"
+                    )));
                 }
+                (DamageModel::WallPlates { .. }, Shape::Cylinder { .. })
+                | (DamageModel::CrushablePack { .. }, Shape::Box { .. }) => {}
                 (DamageModel::WallPlates { .. }, _) => {
                     return Err(bad("damage `wall_plates` needs a cylinder shape".into()));
                 }
