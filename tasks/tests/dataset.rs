@@ -245,10 +245,13 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
         // the tactile-only reward ranks over-squeezes below clean grasps
         let a = t.auroc_r_step_clean_vs_over_squeeze.unwrap();
         assert!(a >= 0.9, "{task}: AUROC of R_step {a}");
-        // the slip flag rarely fires on a clean grasp: on 2-3 % of them over the paper
-        // dataset's 70 a task. Two of its 70 compliant jars are flagged (the CoP of the
-        // light 6 N grip stepping between wall plates), and both are seeds 21-24, these
-        // four. At a 3 % rate, 3 or more of 4 happen with probability 0.01 %: at most 2
+        // the slip flag rarely fires on a clean grasp: on 2 of the paper dataset's 70
+        // clean episodes a task (jar seeds 37 and 65), whose slip thresholds come from
+        // those 70. Here they come from these four demonstrations alone, and on the
+        // compliant jar two of the four are flagged: the CoP of its light 6 N grip
+        // steps between wall plates. So this checks only that at most half are
+        // flagged; the rate itself is measured on the paper dataset (`tactile stats`,
+        // experiment 26)
         assert!(clean.slip_flag_share <= 0.5, "{task}: {clean:?}");
     }
     // ... and fires on the under-grip objects that slide out, the eggs included: they
@@ -292,7 +295,7 @@ fn pads_register_and_reward_separates_faults_in_each_task() {
         })
         .collect();
     // A clean episode the reward itself flags as slipping (the slip flag above, on at
-    // most 2 of the 4) has its chunks weighed as a slip's: the weighting follows the
+    // most half of them) has its chunks weighed as a slip's: the weighting follows the
     // reward. The separation is asserted for the clean episodes it does not flag.
     let flagged: std::collections::BTreeSet<i64> = r
         .steps
