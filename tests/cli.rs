@@ -41,8 +41,9 @@ fn scene_export_loads_in_mujoco_unchanged() {
     let model = MjModel::from_xml(&out).expect("exported scene compiles");
     let f = model.ffi();
     // 6 left joints; 6 right joints, the mimicking finger and the two pads' elastomer
-    // slides; the jar's free joint. 12 servos; 1 finger coupling
-    assert_eq!((f.njnt, f.nu, f.neq), (16, 12, 1));
+    // slides; the jar's free joint and its 24 wall plates' slides. 12 servos; 1 finger
+    // coupling
+    assert_eq!((f.njnt, f.nu, f.neq), (40, 12, 1));
     for name in ["top", "wrist_left", "wrist_right"] {
         assert!(
             model
