@@ -260,7 +260,7 @@ pub fn squeeze(object: &ObjectSpec, opts: &SqueezeOptions, unit_m: f64) -> Resul
         state: tracker
             .as_ref()
             .map(|t| t.state().clone())
-            .unwrap_or_else(intact),
+            .unwrap_or_else(DamageState::intact),
         tactile: None,
         unit_m,
     };
@@ -291,7 +291,7 @@ pub fn squeeze(object: &ObjectSpec, opts: &SqueezeOptions, unit_m: f64) -> Resul
         let state = tracker
             .as_ref()
             .map(|t| t.state().clone())
-            .unwrap_or_else(intact);
+            .unwrap_or_else(DamageState::intact);
         // every 5th step, and the step the object fails on
         let failing = out.failure.is_none() && state.integrity != Integrity::Intact;
         if !step.is_multiple_of(5) && !failing {
@@ -367,20 +367,6 @@ fn pad_penetration(twin: &Twin, pads: [usize; 2], object: &[usize]) -> f64 {
                 .fold(0.0, f64::max)
         })
         .sum()
-}
-
-fn intact() -> DamageState {
-    DamageState {
-        integrity: Integrity::Intact,
-        damage: 0.0,
-        load_n: 0.0,
-        peak_load_n: 0.0,
-        residual_m: 0.0,
-        deflection_m: 0.0,
-        failed_at: None,
-        failure_load_n: None,
-        reason: None,
-    }
 }
 
 /// The grip window of a squeeze: from the loosest slip-free hold to the first damage.

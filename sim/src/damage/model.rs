@@ -299,3 +299,20 @@ pub struct DamageState {
     /// Why it failed.
     pub reason: Option<String>,
 }
+
+impl DamageState {
+    /// A pristine object's state: intact, unloaded, undeformed.
+    pub fn intact() -> Self {
+        DamageState {
+            integrity: Integrity::Intact,
+            damage: 0.0,
+            load_n: 0.0,
+            peak_load_n: 0.0,
+            residual_m: 0.0,
+            deflection_m: 0.0,
+            failed_at: None,
+            failure_load_n: None,
+            reason: None,
+        }
+    }
+}

@@ -144,17 +144,7 @@ impl DamageTracker {
             plates,
             base_size: twin.model().geom_size()[geom],
             model,
-            state: DamageState {
-                integrity: Integrity::Intact,
-                damage: 0.0,
-                load_n: 0.0,
-                peak_load_n: 0.0,
-                residual_m: 0.0,
-                deflection_m: 0.0,
-                failed_at: None,
-                failure_load_n: None,
-                reason: None,
-            },
+            state: DamageState::intact(),
             touching: false,
             prev_vel: Vector3::zeros(),
         })
@@ -293,19 +283,7 @@ impl DamageTracker {
                     deepest_dent = deepest_dent.max(reference);
                 }
                 s.residual_m = s.residual_m.max(deepest_dent);
-                if tolerance_m > 0.0 {
-                    s.damage = (s.residual_m / tolerance_m).min(1.0);
-                }
-                if s.residual_m > tolerance_m && s.integrity == Integrity::Intact {
-                    s.integrity = Integrity::Deformed;
-                    s.failed_at = Some(now);
-                    s.failure_load_n = Some(load);
-                    s.reason = Some(format!(
-                        "deformed: {:.2} mm permanent dent over the {:.2} mm tolerance",
-                        s.residual_m * 1e3,
-                        tolerance_m * 1e3
-                    ));
-                }
+                judge_dent(s, tolerance_m, now, load);
             }
             DamageModel::ElasticPlastic {
                 yield_n,
@@ -320,19 +298,7 @@ impl DamageTracker {
                     size[0] = (size[0] - dent / 2.0).max(0.2 * size[0]);
                     twin.set_geom_size(self.geom, size);
                 }
-                if tolerance_m > 0.0 {
-                    s.damage = (s.residual_m / tolerance_m).min(1.0);
-                }
-                if s.residual_m > tolerance_m && s.integrity == Integrity::Intact {
-                    s.integrity = Integrity::Deformed;
-                    s.failed_at = Some(now);
-                    s.failure_load_n = Some(load);
-                    s.reason = Some(format!(
-                        "deformed: {:.2} mm permanent dent over the {:.2} mm tolerance",
-                        s.residual_m * 1e3,
-                        tolerance_m * 1e3
-                    ));
-                }
+                judge_dent(s, tolerance_m, now, load);
             }
         }
     }
@@ -380,6 +346,24 @@ impl DamageTracker {
                 "cracked: the wafers broke at {f:.1} N on a side plate (crack load {crack_n:.1} N)"
             ));
         }
+    }
+}
+
+/// A dented object's damage (its dent over `tolerance_m`) and, the first time the dent
+/// exceeds the tolerance, its failure as deformed.
+fn judge_dent(s: &mut DamageState, tolerance_m: f64, now: f64, load: f64) {
+    if tolerance_m > 0.0 {
+        s.damage = (s.residual_m / tolerance_m).min(1.0);
+    }
+    if s.residual_m > tolerance_m && s.integrity == Integrity::Intact {
+        s.integrity = Integrity::Deformed;
+        s.failed_at = Some(now);
+        s.failure_load_n = Some(load);
+        s.reason = Some(format!(
+            "deformed: {:.2} mm permanent dent over the {:.2} mm tolerance",
+            s.residual_m * 1e3,
+            tolerance_m * 1e3
+        ));
     }
 }
 
