@@ -12,7 +12,9 @@ and gets `{"actions": (K, D) float32, "server_timing": {"infer_ms": ...}}`, or a
 frame naming what was wrong. `GET /healthz` answers 200; with `--api-key-file`, a
 client must send `Authorization: Api-Key <key>` or is refused with HTTP 401.
 
-Needs: `pip install lerobot openpi-client websockets` (torch comes with lerobot). The
+Needs, besides LeRobot (which brings torch, numpy and msgpack): `pip install
+websockets`. The arrays' codec is the few lines below over `msgpack`, not
+openpi-client, whose numpy<2 pin would downgrade a LeRobot environment. The
 checkpoint folder is what LeRobot's training writes under
 `outputs/train/<run>/checkpoints/<step>/pretrained_model/` (config.json,
 model.safetensors and the policy's pre/post-processor files).
@@ -40,6 +42,88 @@ TWIN_JOINTS = [
 IMAGE_PREFIX = "observation.images."
 
 log = logging.getLogger("lerobot_policy_server")
+
+
+# --- The codec: openpi-client's msgpack_numpy format over plain `msgpack` ------------
+#
+# A numpy array is the map {b"__ndarray__": True, b"data": raw bytes (C order),
+# b"dtype": dtype.str ("<f4", "|u1", ...), b"shape": [...]}, a numpy scalar
+# {b"__npgeneric__": True, b"data": value, b"dtype": dtype.str}; the keys are msgpack
+# bin strings, other maps' keys plain strings (decoding takes either, as the twin's
+# remote/src/codec.rs does). Only booleans, integers and floats are packed or read:
+# object, void, complex, string and datetime dtypes are refused, so nothing in a frame
+# is ever turned into an object.
+
+PLAIN_KINDS = "biuf"
+
+
+def _dtype(s, what: str):
+    import numpy as np
+
+    if isinstance(s, bytes):
+        s = s.decode("ascii", "replace")
+    if not isinstance(s, str) or len(s) < 3 or s[0] not in "<>=|" or s[1] not in PLAIN_KINDS or not s[2:].isdigit():
+        raise ValueError(f"{what}: dtype {s!r} refused (plain bool, int or float dtypes only, such as '<f4' or '|u1')")
+    try:
+        return np.dtype(s)
+    except TypeError:
+        raise ValueError(f"{what}: dtype {s!r} is not a numpy dtype") from None
+
+
+def _field(obj: dict, name: str):
+    return obj[name.encode()] if name.encode() in obj else obj.get(name)
+
+
+def pack_array(obj):
+    """msgpack's `default` hook: numpy arrays and scalars in openpi-client's encoding."""
+    import numpy as np
+
+    if isinstance(obj, (np.ndarray, np.generic)) and obj.dtype.kind not in PLAIN_KINDS:
+        raise ValueError(f"dtype {obj.dtype} is not sent (plain bool, int or float dtypes only)")
+    if isinstance(obj, np.ndarray):
+        return {b"__ndarray__": True, b"data": obj.tobytes(), b"dtype": obj.dtype.str, b"shape": obj.shape}
+    if isinstance(obj, np.generic):
+        return {b"__npgeneric__": True, b"data": obj.item(), b"dtype": obj.dtype.str}
+    raise TypeError(f"cannot encode {type(obj).__name__}")
+
+
+def unpack_array(obj: dict):
+    """msgpack's `object_hook`: a map in openpi-client's encoding back to numpy
+    (read-only arrays over the frame's bytes), checked against its dtype and shape."""
+    import numpy as np
+
+    if _field(obj, "__ndarray__") is not None:
+        dtype = _dtype(_field(obj, "dtype"), "numpy array")
+        shape, data = _field(obj, "shape"), _field(obj, "data")
+        if not isinstance(shape, (list, tuple)) or not all(isinstance(d, int) and d >= 0 for d in shape):
+            raise ValueError(f"numpy array: shape {shape!r} is not a list of non-negative integers")
+        if not isinstance(data, bytes):
+            raise ValueError(f"numpy array: data is {type(data).__name__}, expected bytes")
+        count = 1
+        for d in shape:
+            count *= d
+        if len(data) != count * dtype.itemsize:
+            raise ValueError(f"numpy array: {len(data)} data bytes for shape {list(shape)} of {dtype.str} (expected {count * dtype.itemsize})")
+        return np.frombuffer(data, dtype=dtype).reshape(shape)
+    if _field(obj, "__npgeneric__") is not None:
+        dtype = _dtype(_field(obj, "dtype"), "numpy scalar")
+        data = _field(obj, "data")
+        if not isinstance(data, (bool, int, float)):
+            raise ValueError(f"numpy scalar: data {data!r} is not a number")
+        return dtype.type(data)
+    return obj
+
+
+def packb(obj) -> bytes:
+    import msgpack
+
+    return msgpack.packb(obj, default=pack_array, use_bin_type=True)
+
+
+def unpackb(frame: bytes):
+    import msgpack
+
+    return msgpack.unpackb(frame, object_hook=unpack_array, raw=False)
 
 
 class LeRobotModel:
@@ -134,40 +218,60 @@ class LeRobotModel:
 
 
 def make_handler(model, meta: dict):
+    """The connection handler: metadata, then one reply per request. A close from
+    either side ends it with a close frame; a normal close (1000, 1001) is logged as a
+    disconnect, any other end of the connection in one line, never as a traceback."""
     import numpy as np
-    from openpi_client import msgpack_numpy
+    from websockets.exceptions import ConnectionClosed, ConnectionClosedOK
 
-    meta_frame = msgpack_numpy.packb(meta)
+    meta_frame = packb(meta)
+
+    def reply(frame):
+        if isinstance(frame, str):
+            return "bad request: a text frame; requests are binary msgpack frames"
+        try:
+            obs = unpackb(frame)
+            if not isinstance(obs, dict):
+                raise ValueError(f"expected a map, got {type(obs).__name__}")
+            model.check(obs)
+        except Exception as e:  # the protocol's error channel: one text frame
+            return f"bad request: {e}"
+        try:
+            t0 = time.perf_counter()
+            actions = model.infer(obs)
+            infer_ms = (time.perf_counter() - t0) * 1e3
+            if not np.isfinite(actions).all():
+                raise ValueError("the policy returned non-finite actions")
+        except Exception as e:
+            log.warning("inference failed: %s: %s", type(e).__name__, e)
+            return "inference failed:\n" + traceback.format_exc()
+        return packb({"actions": np.asarray(actions, dtype=np.float32), "server_timing": {"infer_ms": infer_ms}})
 
     def handler(ws):
         peer = ws.remote_address
         log.info("%s connected", peer)
-        ws.send(meta_frame)
-        for frame in ws:
-            if isinstance(frame, str):
-                ws.send("bad request: a text frame; requests are binary msgpack frames")
-                continue
-            try:
-                obs = msgpack_numpy.unpackb(frame)
-                if not isinstance(obs, dict):
-                    raise ValueError(f"expected a map, got {type(obs).__name__}")
-                model.check(obs)
-            except Exception as e:  # the protocol's error channel: one text frame
-                ws.send(f"bad request: {e}")
-                continue
-            try:
-                t0 = time.perf_counter()
-                actions = model.infer(obs)
-                infer_ms = (time.perf_counter() - t0) * 1e3
-                if not np.isfinite(actions).all():
-                    raise ValueError("the policy returned non-finite actions")
-            except Exception:
-                ws.send("inference failed:\n" + traceback.format_exc())
-                continue
-            ws.send(msgpack_numpy.packb({"actions": actions.astype(np.float32), "server_timing": {"infer_ms": infer_ms}}))
-        log.info("%s disconnected", peer)
+        try:
+            ws.send(meta_frame)
+            while True:
+                ws.send(reply(ws.recv()))
+        except ConnectionClosedOK as e:
+            log.info("%s disconnected (%s)", peer, close_text(e))
+        except ConnectionClosed as e:
+            log.warning("%s: connection ended abnormally (%s)", peer, close_text(e))
+        except Exception as e:  # a bug here: one line, and websockets closes with 1011
+            log.error("%s: handler error: %s: %s", peer, type(e).__name__, e)
+            ws.close(1011, "internal error")
 
     return handler
+
+
+def close_text(e) -> str:
+    """Who closed, with which code (a ConnectionClosed exception), for the log."""
+    if e.rcvd is not None and (e.sent is None or e.rcvd_then_sent):
+        return f"client sent {e.rcvd.code}{' ' + e.rcvd.reason if e.rcvd.reason else ''}"
+    if e.sent is not None:
+        return f"server sent {e.sent.code}{' ' + e.sent.reason if e.sent.reason else ''}"
+    return "no close frame"
 
 
 def make_process_request(api_key: str | None):

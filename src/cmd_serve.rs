@@ -33,12 +33,41 @@ pub struct ServeArgs {
     /// Largest WebSocket frame and message accepted (MiB).
     #[arg(long, default_value_t = 16)]
     pub max_frame_mib: usize,
+    /// Connections open at once (handshaking ones included); one more is answered
+    /// HTTP 503 without being read.
+    #[arg(long, default_value_t = 64)]
+    pub max_clients: usize,
+    /// Seconds a new connection has to send its request head and finish the handshake.
+    #[arg(long, default_value_t = 10.0)]
+    pub handshake_timeout_s: f64,
+    /// Seconds a client may wait between requests before the server closes the
+    /// connection (close code 1001 with the reason).
+    #[arg(long, default_value_t = 300.0)]
+    pub idle_timeout_s: f64,
     /// Seed of the model's sampling noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Scale of the sampler's starting noise (default: the checkpoint's).
     #[arg(long, allow_negative_numbers = true)]
     pub noise_scale: Option<f32>,
+}
+
+/// Hands the pages that exited client threads freed back to the system: mimalloc
+/// keeps them for reuse and purges them only when some thread allocates again, so
+/// an idle server would otherwise hold its high-water mark (measured: 132 MB after
+/// 64 clients, against 52 MB before them).
+fn return_freed_memory() {
+    // SAFETY: mi_collect only walks the allocator's own structures; `force` also
+    // collects the segments of threads that have exited (from the main thread).
+    unsafe { libmimalloc_sys::mi_collect(true) }
+}
+
+/// A positive, finite number of seconds given to `flag`.
+fn seconds(flag: &str, s: f64) -> Result<Duration> {
+    if !(s.is_finite() && s > 0.0 && s < 1e9) {
+        bail!("{flag} {s}: give a positive number of seconds");
+    }
+    Ok(Duration::from_secs_f64(s))
 }
 
 /// `haptic-twin serve-bench`.
@@ -159,11 +188,17 @@ pub fn run(a: &ServeArgs) -> Result<()> {
     if a.max_frame_mib == 0 {
         bail!("--max-frame-mib must be at least 1");
     }
+    if a.max_clients == 0 {
+        bail!("--max-clients must be at least 1");
+    }
     let cfg = ServeConfig {
         addr: format!("{}:{}", a.host, a.port),
         api_key,
         max_frame_bytes: a.max_frame_mib << 20,
-        ..ServeConfig::default()
+        max_clients: a.max_clients,
+        handshake_timeout: seconds("--handshake-timeout-s", a.handshake_timeout_s)?,
+        idle_timeout: seconds("--idle-timeout-s", a.idle_timeout_s)?,
+        on_idle: Some(return_freed_memory),
     };
     let keyed = cfg.api_key.is_some();
     let server = Server::bind(cfg, Box::new(policy), meta.clone())?;

@@ -281,7 +281,8 @@ fn real_time_chunking_over_the_wire_is_the_checkpoint_in_process() {
     let meta =
         haptic_remote::Connection::open(&haptic_remote::ClientConfig::new(&format!("ws://{addr}")))
             .unwrap()
-            .meta;
+            .meta
+            .clone();
     assert!(meta.real_time_chunking, "a checkpoint continues prefixes");
     let remote = format!("m=ws://{addr}");
     let local = format!("m={}", ckpt.display());
@@ -385,9 +386,12 @@ fn a_64_mib_frame_is_refused_without_buffering_and_the_next_client_is_served() {
     );
     let after = peak_rss_kib(srv.0.id());
     // a server that buffered the frame would have grown by 64 MiB or more; the
-    // 16 MiB bound leaves room for allocator noise without letting that through
+    // 16 MiB bound leaves room for allocator noise without letting that through.
+    // VmHWM can read lower later: the server hands freed pages back when its last
+    // client leaves (madvise), which the kernel's high-water mark does not see,
+    // while a 64 MiB buffer is an mmap whose unmapping it does.
     assert!(
-        after - before < 16 * 1024,
+        after.saturating_sub(before) < 16 * 1024,
         "peak RSS grew from {before} KiB to {after} KiB"
     );
 }

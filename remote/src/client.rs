@@ -5,6 +5,11 @@
 //! per-request timeout), `closed` (the server went away), `server_error` (a text
 //! frame), `bad_reply` (not msgpack, not a map), `bad_actions` (missing, misshapen
 //! or mistyped `actions`).
+//!
+//! A connection ends with a WebSocket closing handshake: dropping a [`Connection`]
+//! (a trial's end, or an error that makes the stream unusable) sends a close frame
+//! and waits briefly for the server's answering one, so the server sees a clean end
+//! rather than a dropped TCP stream.
 
 use std::io;
 use std::net::{TcpStream, ToSocketAddrs};
@@ -14,6 +19,8 @@ use haptic_policy::{ActionChunk, ChunkPrefix, InputSpec, Observation, Policy, Po
 use tungstenite::client::IntoClientRequest;
 use tungstenite::http::HeaderValue;
 use tungstenite::protocol::WebSocketConfig;
+use tungstenite::protocol::frame::CloseFrame;
+use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};
 
 use crate::codec;
@@ -153,6 +160,36 @@ impl Connection {
         Ok(c)
     }
 
+    /// Ends the connection with a closing handshake: a close frame with `code` and
+    /// `reason`, then the server's answering close frame, waited for at most a
+    /// second (or the request timeout, if shorter). Later calls do nothing.
+    pub fn close(&mut self, code: CloseCode, reason: &str) {
+        if !self.ws.can_write() {
+            return;
+        }
+        let frame = CloseFrame {
+            code,
+            reason: reason.chars().take(120).collect::<String>().into(),
+        };
+        if self.ws.close(Some(frame)).is_err() {
+            return;
+        }
+        let wait = self.cfg.timeout.min(Duration::from_secs(1));
+        let deadline = Instant::now() + wait;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return;
+            }
+            let _ = self.ws.get_mut().set_read_timeout(Some(left));
+            match self.ws.read() {
+                Ok(_) => {}
+                Err(tungstenite::Error::Io(e)) if is_timeout(&e) => {}
+                Err(_) => return,
+            }
+        }
+    }
+
     /// Waits for the next binary frame, at most the timeout.
     fn receive(&mut self, what: &str) -> Result<Vec<u8>, PolicyError> {
         let url = self.cfg.url.clone();
@@ -235,6 +272,12 @@ impl Connection {
         let v = codec::decode(&reply).map_err(|e| remote("bad_reply", format!("{url}: {e}")))?;
         protocol::reply_chunk(&v, self.meta.chunk_len, self.meta.action_dim)
             .map_err(|e| remote("bad_actions", format!("{url}: {e}")))
+    }
+}
+
+impl Drop for Connection {
+    fn drop(&mut self) {
+        self.close(CloseCode::Normal, "done");
     }
 }
 
@@ -328,9 +371,11 @@ impl RemotePolicy {
             return Err(remote("closed", "no connection"));
         };
         let r = c.infer(obs, prefix);
-        if r.is_err() {
+        if let Err(e) = &r {
             // the stream may be mid-frame: never reuse it
-            self.conn = None;
+            if let Some(mut c) = self.conn.take() {
+                c.close(CloseCode::Error, &format!("client error: {e}"));
+            }
         }
         r
     }

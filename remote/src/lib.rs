@@ -7,8 +7,8 @@
 //!   `shape`);
 //! * [`protocol`] — the metadata, request and reply frames, keyed by LeRobot feature
 //!   names;
-//! * [`server`] — one model behind a mutex, one thread per client, `/healthz`, API
-//!   keys, frame limits;
+//! * [`server`] — one inference thread, one thread per client, `/healthz`, API
+//!   keys, frame limits, a connection cap and timeouts;
 //! * [`client`] — [`RemotePolicy`], a [`haptic_policy::Policy`] served over the wire.
 //!
 //! Like `haptic-policy`, this crate never depends on the simulator.

@@ -1,4 +1,4 @@
-//! The policy server: one model behind a mutex, one thread per client.
+//! The policy server: one inference thread that owns the model, one thread per client.
 //!
 //! On connect the server sends the metadata frame; then each binary frame (a msgpack
 //! request) gets a binary reply or, for any bad request, a text frame naming what
@@ -8,33 +8,50 @@
 //! HTTP 401. Frames and messages over the size limit are refused by the WebSocket
 //! layer from their header, before their payload is read; that connection is then
 //! closed (its stream cannot be resynchronised) and the server goes on.
+//!
+//! Under load: at most `max_clients` connections are open at once (counted from
+//! `accept`, so sockets that never finish a handshake count too); one more is answered
+//! HTTP 503 by the accepting thread itself, without a thread of its own. A client gets
+//! `handshake_timeout` to send its request head and `idle_timeout` between requests,
+//! then a close frame. Memory is bounded overall: the model runs on the one inference
+//! thread, so its buffers are allocated once and reused (when each client thread ran
+//! the model, every thread's allocator heap grew to the model's working set: 64
+//! clients took the server from 50 to 470 MB); a connection holds its frames (at most
+//! `max_frame_bytes` each way), its WebSocket buffers and a 1 MiB thread stack.
 
 use std::io::{self, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use haptic_policy::Policy;
+use haptic_policy::{ActionChunk, ChunkPrefix, Observation, Policy};
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::http::StatusCode;
 use tungstenite::protocol::WebSocketConfig;
+use tungstenite::protocol::frame::CloseFrame;
+use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};
 
 use crate::codec;
 use crate::protocol::{self, Metadata, RequestSpec};
 
-/// A model the server can share between client threads.
+/// A model the server can hand to its inference thread.
 pub type SharedModel = Box<dyn Policy + Send>;
 
-/// How long a client may take to send its HTTP request head.
-pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 /// How often client threads look at the shutdown flag while waiting for a frame.
 const POLL: Duration = Duration::from_millis(100);
 /// Longest HTTP request head read (bytes).
 const MAX_HEAD: usize = 16 * 1024;
+/// A client thread's stack: it decodes frames (nesting capped by the codec) and
+/// never runs the model.
+const CLIENT_STACK: usize = 1 << 20;
+/// How long a refused socket is kept to read what its client still sends (so the
+/// 503 reaches it rather than a TCP reset), and how many such sockets at most.
+const LINGER: Duration = Duration::from_millis(500);
+const MAX_LINGERING: usize = 1024;
 
 /// Server settings.
 #[derive(Debug, Clone)]
@@ -45,8 +62,18 @@ pub struct ServeConfig {
     pub api_key: Option<String>,
     /// Largest frame and message accepted (bytes).
     pub max_frame_bytes: usize,
-    /// Clients served at once; more are refused with HTTP 503.
+    /// Connections open at once; one more is answered HTTP 503.
     pub max_clients: usize,
+    /// How long a new connection may take to send its HTTP request head and finish
+    /// the WebSocket handshake.
+    pub handshake_timeout: Duration,
+    /// How long a connection may wait between requests before the server closes it
+    /// (close code 1001, "going away", with the reason).
+    pub idle_timeout: Duration,
+    /// Called on the accepting thread whenever the last open connection has ended:
+    /// the place for the program to hand freed memory back to the system (the
+    /// allocator is the program's choice, not this crate's).
+    pub on_idle: Option<fn()>,
 }
 
 impl Default for ServeConfig {
@@ -56,15 +83,25 @@ impl Default for ServeConfig {
             api_key: None,
             max_frame_bytes: 16 << 20,
             max_clients: 64,
+            handshake_timeout: Duration::from_secs(10),
+            idle_timeout: Duration::from_secs(300),
+            on_idle: None,
         }
     }
+}
+
+/// One request for the inference thread, with where its answer goes.
+struct Job {
+    obs: Observation,
+    prefix: Option<ChunkPrefix>,
+    reply: mpsc::SyncSender<Result<(ActionChunk, f64), String>>,
 }
 
 struct State {
     cfg: ServeConfig,
     meta_frame: Vec<u8>,
     spec: RequestSpec,
-    model: Mutex<SharedModel>,
+    jobs: mpsc::Sender<Job>,
     clients: AtomicUsize,
     shutdown: Arc<AtomicBool>,
 }
@@ -73,25 +110,37 @@ struct State {
 pub struct Server {
     listener: TcpListener,
     state: Arc<State>,
+    inference: JoinHandle<()>,
 }
 
 impl Server {
-    /// Binds the address. Errors name it.
+    /// Binds the address and starts the inference thread. Errors name the address.
     pub fn bind(cfg: ServeConfig, model: SharedModel, meta: Metadata) -> io::Result<Self> {
+        if cfg.max_clients == 0 {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "max_clients must be at least 1",
+            ));
+        }
         let listener = TcpListener::bind(&cfg.addr)
             .map_err(|e| io::Error::new(e.kind(), format!("cannot listen on {}: {e}", cfg.addr)))?;
         listener.set_nonblocking(true)?;
+        let (jobs, queue) = mpsc::channel::<Job>();
+        let inference = std::thread::Builder::new()
+            .name("inference".into())
+            .spawn(move || infer_loop(model, queue))?;
         let state = State {
             meta_frame: codec::encode(&meta.to_value()),
             spec: RequestSpec { meta },
             cfg,
-            model: Mutex::new(model),
+            jobs,
             clients: AtomicUsize::new(0),
             shutdown: Arc::new(AtomicBool::new(false)),
         };
         Ok(Self {
             listener,
             state: Arc::new(state),
+            inference,
         })
     }
 
@@ -105,18 +154,36 @@ impl Server {
         self.state.shutdown.clone()
     }
 
-    /// Serves until the shutdown flag is set, then waits for the client threads.
+    /// Serves until the shutdown flag is set, then waits for the client threads and
+    /// the inference thread.
     pub fn run(self) -> io::Result<()> {
         let mut threads: Vec<JoinHandle<()>> = vec![];
+        let mut lingering: Vec<(TcpStream, Instant)> = vec![];
+        let mut busy = false;
         while !self.state.shutdown.load(Ordering::SeqCst) {
+            drain_refused(&mut lingering);
+            let open = self.state.clients.load(Ordering::SeqCst);
+            if busy
+                && open == 0
+                && let Some(f) = self.state.cfg.on_idle
+            {
+                f();
+            }
+            busy = open > 0;
             match self.listener.accept() {
                 Ok((stream, peer)) => {
                     threads.retain(|t| !t.is_finished());
                     let st = self.state.clone();
+                    if st.clients.fetch_add(1, Ordering::SeqCst) >= st.cfg.max_clients {
+                        st.clients.fetch_sub(1, Ordering::SeqCst);
+                        log(peer, "refused (HTTP 503): too many clients");
+                        refuse_busy(stream, st.cfg.max_clients, &mut lingering);
+                        continue;
+                    }
                     let spawned = std::thread::Builder::new()
                         .name(format!("client {peer}"))
+                        .stack_size(CLIENT_STACK)
                         .spawn(move || {
-                            st.clients.fetch_add(1, Ordering::SeqCst);
                             let r = std::panic::catch_unwind(AssertUnwindSafe(|| {
                                 serve_client(&st, stream, peer)
                             }));
@@ -127,7 +194,10 @@ impl Server {
                         });
                     match spawned {
                         Ok(t) => threads.push(t),
-                        Err(e) => log(peer, &format!("cannot start a thread: {e}")),
+                        Err(e) => {
+                            self.state.clients.fetch_sub(1, Ordering::SeqCst);
+                            log(peer, &format!("cannot start a thread: {e}"))
+                        }
                     }
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
@@ -142,8 +212,67 @@ impl Server {
         for t in threads {
             let _ = t.join();
         }
+        // the last sender goes with the state: the inference thread then ends
+        let Self {
+            state, inference, ..
+        } = self;
+        drop(state);
+        let _ = inference.join();
         Ok(())
     }
+}
+
+/// The inference thread: every model call, in arrival order.
+fn infer_loop(mut model: SharedModel, queue: mpsc::Receiver<Job>) {
+    for job in queue {
+        let t0 = Instant::now();
+        let r = std::panic::catch_unwind(AssertUnwindSafe(|| match &job.prefix {
+            Some(p) => model.act_continuing(&job.obs, p),
+            None => model.act(&job.obs),
+        }));
+        let infer_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let r = match r {
+            Err(_) => Err("inference failed: the model panicked".to_string()),
+            Ok(Err(e)) => Err(format!("inference failed: {e}")),
+            Ok(Ok(chunk)) => Ok((chunk, infer_ms)),
+        };
+        // a client that went away meanwhile drops its receiver: nothing to do
+        let _ = job.reply.send(r);
+    }
+}
+
+/// Answers a connection over the cap with HTTP 503 at once and keeps the socket a
+/// moment to read what its client still sends.
+fn refuse_busy(mut stream: TcpStream, max: usize, lingering: &mut Vec<(TcpStream, Instant)>) {
+    let body = format!("too many clients: this server serves {max} at once; try again later\n");
+    let _ = write!(
+        stream,
+        "HTTP/1.1 503 Service Unavailable\r\nRetry-After: 1\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = stream.shutdown(Shutdown::Write);
+    if lingering.len() < MAX_LINGERING && stream.set_nonblocking(true).is_ok() {
+        lingering.push((stream, Instant::now()));
+    }
+}
+
+/// Reads and discards what refused clients send; drops their sockets at EOF or
+/// after [`LINGER`].
+fn drain_refused(lingering: &mut Vec<(TcpStream, Instant)>) {
+    let mut buf = [0u8; 4096];
+    lingering.retain_mut(|(s, since)| {
+        if since.elapsed() > LINGER {
+            return false;
+        }
+        loop {
+            match s.read(&mut buf) {
+                Ok(0) => return false,
+                Ok(_) => {}
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return true,
+                Err(_) => return false,
+            }
+        }
+    });
 }
 
 fn log(peer: SocketAddr, msg: &str) {
@@ -152,7 +281,7 @@ fn log(peer: SocketAddr, msg: &str) {
 
 /// Waits for a full HTTP request head without consuming it (the WebSocket layer
 /// reads it again).
-fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
+fn peek_head(stream: &TcpStream, timeout: Duration, shutdown: &AtomicBool) -> io::Result<String> {
     let start = Instant::now();
     let mut buf = vec![0u8; MAX_HEAD];
     loop {
@@ -164,7 +293,7 @@ fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
                     io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
                 ) =>
             {
-                if start.elapsed() > HANDSHAKE_TIMEOUT || shutdown.load(Ordering::SeqCst) {
+                if start.elapsed() > timeout || shutdown.load(Ordering::SeqCst) {
                     return Err(io::Error::new(
                         io::ErrorKind::TimedOut,
                         "no request head in time",
@@ -174,6 +303,12 @@ fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
             }
             Err(e) => return Err(e),
         };
+        if n == 0 {
+            return Err(io::Error::new(
+                io::ErrorKind::UnexpectedEof,
+                "closed before sending a request",
+            ));
+        }
         if let Some(end) = buf[..n].windows(4).position(|w| w == b"\r\n\r\n") {
             return Ok(String::from_utf8_lossy(&buf[..end]).into_owned());
         }
@@ -183,7 +318,7 @@ fn peek_head(stream: &TcpStream, shutdown: &AtomicBool) -> io::Result<String> {
                 "request head over 16 KiB",
             ));
         }
-        if start.elapsed() > HANDSHAKE_TIMEOUT || shutdown.load(Ordering::SeqCst) {
+        if start.elapsed() > timeout || shutdown.load(Ordering::SeqCst) {
             return Err(io::Error::new(
                 io::ErrorKind::TimedOut,
                 "no complete request head in time",
@@ -207,8 +342,8 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
     let _ = stream.set_nonblocking(false);
     let _ = stream.set_nodelay(true);
     let _ = stream.set_read_timeout(Some(POLL));
-    let _ = stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT));
-    let head = match peek_head(&stream, &st.shutdown) {
+    let _ = stream.set_write_timeout(Some(st.cfg.handshake_timeout));
+    let head = match peek_head(&stream, st.cfg.handshake_timeout, &st.shutdown) {
         Ok(h) => h,
         Err(e) => return log(peer, &format!("no request: {e}")),
     };
@@ -228,10 +363,6 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
             "400 Bad Request",
             "this port speaks the openpi WebSocket protocol (msgpack frames); GET /healthz for health\n",
         );
-    }
-    if st.clients.load(Ordering::SeqCst) > st.cfg.max_clients {
-        log(peer, "refused: too many clients");
-        return plain_http(stream, "503 Service Unavailable", "too many clients\n");
     }
     let max = st.cfg.max_frame_bytes;
     let config = WebSocketConfig::default()
@@ -255,7 +386,7 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
         *r.status_mut() = StatusCode::UNAUTHORIZED;
         Err(r)
     };
-    let deadline = Instant::now() + HANDSHAKE_TIMEOUT;
+    let deadline = Instant::now() + st.cfg.handshake_timeout;
     let mut hs = tungstenite::accept_hdr_with_config(stream, check, Some(config));
     while let Err(tungstenite::HandshakeError::Interrupted(mid)) = hs {
         if Instant::now() > deadline {
@@ -277,10 +408,19 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
         return log(peer, &format!("cannot send the metadata: {e}"));
     }
     let mut served = 0usize;
+    let mut last = Instant::now();
     loop {
         if st.shutdown.load(Ordering::SeqCst) {
-            let _ = ws.close(None);
-            let _ = ws.flush();
+            close_and_wait(&mut ws, CloseCode::Away, "the server is shutting down");
+            break;
+        }
+        if last.elapsed() > st.cfg.idle_timeout {
+            let why = format!(
+                "idle for {} s (this server's limit); reconnect to go on",
+                st.cfg.idle_timeout.as_secs_f64()
+            );
+            log(peer, &format!("closing: {why}"));
+            close_and_wait(&mut ws, CloseCode::Away, &why);
             break;
         }
         match ws.read() {
@@ -299,8 +439,10 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
                     log(peer, &format!("cannot reply: {e}"));
                     break;
                 }
+                last = Instant::now();
             }
             Ok(Message::Text(_)) => {
+                last = Instant::now();
                 let text =
                     "bad request: a text frame; requests are binary msgpack frames".to_string();
                 log(peer, &text);
@@ -308,7 +450,10 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
                     break;
                 }
             }
-            Ok(_) => {}
+            // the WebSocket layer queues the answering close frame; the next read
+            // sends it and then reports the connection closed
+            Ok(Message::Close(_)) => {}
+            Ok(_) => last = Instant::now(),
             Err(tungstenite::Error::Io(e))
                 if matches!(
                     e.kind(),
@@ -332,6 +477,30 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
         }
     }
     log(peer, &format!("disconnected after {served} replies"));
+}
+
+/// Sends a close frame and waits (a second at most) for the client's answering one,
+/// so that both ends see a clean closing handshake.
+fn close_and_wait(ws: &mut WebSocket<TcpStream>, code: CloseCode, reason: &str) {
+    let frame = CloseFrame {
+        code,
+        reason: reason.chars().take(120).collect::<String>().into(),
+    };
+    if ws.close(Some(frame)).is_err() {
+        return;
+    }
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(1) {
+        match ws.read() {
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => break,
+        }
+    }
 }
 
 /// Sends the error, then reads and discards what the client is still sending
@@ -383,16 +552,18 @@ fn answer(st: &State, frame: &[u8]) -> Result<Vec<u8>, String> {
         .spec
         .prefix(&v)
         .map_err(|e| format!("bad request: {e}"))?;
-    let mut model = st.model.lock().unwrap_or_else(|p| p.into_inner());
-    let t0 = Instant::now();
-    let chunk = std::panic::catch_unwind(AssertUnwindSafe(|| match &prefix {
-        Some(p) => model.act_continuing(&obs, p),
-        None => model.act(&obs),
-    }))
-    .map_err(|_| "inference failed: the model panicked".to_string())?
-    .map_err(|e| format!("inference failed: {e}"))?;
-    let infer_ms = t0.elapsed().as_secs_f64() * 1e3;
-    drop(model);
+    let (tx, rx) = mpsc::sync_channel(1);
+    let job = Job {
+        obs,
+        prefix,
+        reply: tx,
+    };
+    if st.jobs.send(job).is_err() {
+        return Err("inference failed: the inference thread has stopped".into());
+    }
+    let (chunk, infer_ms) = rx
+        .recv()
+        .map_err(|_| "inference failed: the inference thread has stopped".to_string())??;
     let meta = &st.spec.meta;
     if chunk.chunk_len != meta.chunk_len
         || chunk.action_dim != meta.action_dim

@@ -69,6 +69,7 @@ fn serve_model(api_key: Option<&str>, model: Box<dyn Policy + Send>, meta: Metad
             api_key: api_key.map(str::to_string),
             max_frame_bytes: 1 << 20,
             max_clients: 16,
+            ..ServeConfig::default()
         },
         model,
         meta,
