@@ -96,20 +96,6 @@ fn parse_size(s: &str) -> Result<(u32, u32)> {
     Ok((w, h))
 }
 
-fn parse_shard(s: &str) -> Result<(usize, usize)> {
-    let (i, n) = s
-        .split_once('/')
-        .with_context(|| format!("--shard `{s}`: expected I/N, e.g. 0/4"))?;
-    let (i, n): (usize, usize) = (
-        i.parse().with_context(|| format!("--shard `{s}`: I"))?,
-        n.parse().with_context(|| format!("--shard `{s}`: N"))?,
-    );
-    if n == 0 || i >= n {
-        bail!("--shard {i}/{n}: I must be in 0..N (shards are numbered from 0)");
-    }
-    Ok((i, n))
-}
-
 fn parse_cameras(s: &str) -> Result<Vec<String>> {
     if s == "none" || s.is_empty() {
         return Ok(vec![]);
@@ -159,7 +145,11 @@ pub fn generate_spec(a: &GenerateArgs) -> Result<GenerateSpec> {
     spec.grip_excursions |= a.grip_excursions;
     spec.cameras = parse_cameras(&a.cameras)?;
     (spec.width, spec.height) = parse_size(&a.size)?;
-    spec.shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    spec.shard = a
+        .shard
+        .as_deref()
+        .map(haptic_dataset::plan::parse_shard)
+        .transpose()?;
     Ok(spec)
 }
 
@@ -536,6 +526,47 @@ pub fn run_bench(episodes: usize, rounds: usize, camera_episodes: usize, json: b
             "software rasterizer threads: {}={} (0: draw in the worker's own thread)",
             haptic_sim::camera::LLVMPIPE_THREADS_VAR,
             lp_threads.as_deref().unwrap_or("unset")
+        );
+    }
+    Ok(())
+}
+
+/// `haptic-twin dataset verify`: every recorded file against its digest. A mismatch
+/// is an error (exit 1) after the report is printed.
+pub fn run_verify(root: &Path, json: bool) -> Result<()> {
+    let r = haptic_dataset::digests::verify(root)?;
+    if json {
+        say!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        for m in &r.mismatches {
+            say!("  {}: {} ({})", m.file, m.problem, m.detail);
+        }
+        for f in &r.unrecorded {
+            say!("  {f}: not in the record (added after the dataset was written)");
+        }
+        say!(
+            "{}: {} of {} recorded files ({:.1} MB) match their SHA-256{}",
+            root.display(),
+            r.checked - r.mismatches.len(),
+            r.checked,
+            r.bytes as f64 / 1e6,
+            if r.unrecorded.is_empty() {
+                String::new()
+            } else {
+                format!("; {} files not recorded", r.unrecorded.len())
+            }
+        );
+    }
+    if !r.ok() {
+        bail!(
+            "{}: {} files do not match the record: {}",
+            root.display(),
+            r.mismatches.len(),
+            r.mismatches
+                .iter()
+                .map(|m| format!("{} {}", m.file, m.problem))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     Ok(())

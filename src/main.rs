@@ -224,6 +224,14 @@ enum DatasetAction {
         #[arg(long)]
         json: bool,
     },
+    /// Check a dataset's files against the SHA-256 digests recorded when they were
+    /// written (`meta/haptic_twin_files.json`); exits 1 naming each file that is
+    /// missing, truncated or changed.
+    Verify {
+        dataset: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Generation throughput: jar episodes/s at 1 and 2 jobs, and with cameras.
     Bench {
         /// Episodes per run without cameras.
@@ -408,6 +416,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Dataset {
             action: DatasetAction::Info { dataset, json },
         } => cmd_dataset::run_info(&dataset, json)?,
+        Command::Dataset {
+            action: DatasetAction::Verify { dataset, json },
+        } => cmd_dataset::run_verify(&dataset, json)?,
         Command::Dataset {
             action:
                 DatasetAction::Bench {

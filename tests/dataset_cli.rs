@@ -170,8 +170,82 @@ fn killed_generation_leaves_its_finished_episodes_and_resumes() {
             eprintln!("{}", String::from_utf8_lossy(&o.stdout));
         }
     }
+    verify_finds_what_changed(&out, &fresh);
     std::fs::remove_dir_all(&out).ok();
     std::fs::remove_dir_all(&fresh).ok();
+}
+
+fn verify(dir: &Path) -> (bool, String) {
+    let o = bin().args(["dataset", "verify"]).arg(dir).output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.success(), text)
+}
+
+/// `dataset verify` on the killed-and-resumed dataset (rewards added since) and on
+/// an uninterrupted one, then on copies with one file truncated, edited or removed.
+fn verify_finds_what_changed(resumed: &Path, fresh: &Path) {
+    // 6 data files, the episodes and tasks tables, stats, info, the plan (+ 3 reward files)
+    let (ok, text) = verify(resumed);
+    assert!(ok && text.contains("14 of 14 recorded files"), "{text}");
+    let (ok, text) = verify(fresh);
+    assert!(ok && text.contains("11 of 11 recorded files"), "{text}");
+    // the record is our own file: LeRobot's meta files are as they were
+    let rec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(fresh.join("meta/haptic_twin_files.json")).unwrap())
+            .unwrap();
+    let data0 = fresh.join("data/chunk-000/file-000.parquet");
+    let bytes = std::fs::read(&data0).unwrap();
+    assert_eq!(
+        rec["files"]["data/chunk-000/file-000.parquet"]["sha256"],
+        haptic_common::digest::sha256(&bytes).as_str()
+    );
+    // truncated
+    std::fs::write(&data0, &bytes[..bytes.len() - 100]).unwrap();
+    let (ok, text) = verify(fresh);
+    assert!(
+        !ok && text.contains("data/chunk-000/file-000.parquet: truncated"),
+        "{text}"
+    );
+    std::fs::write(&data0, &bytes).unwrap();
+    // one byte edited, same length
+    let stats = fresh.join("meta/stats.json");
+    let good = std::fs::read(&stats).unwrap();
+    let mut edited = good.clone();
+    let i = edited.iter().position(|b| b.is_ascii_digit()).unwrap();
+    edited[i] = if edited[i] == b'9' {
+        b'8'
+    } else {
+        edited[i] + 1
+    };
+    std::fs::write(&stats, &edited).unwrap();
+    let (ok, text) = verify(fresh);
+    assert!(!ok && text.contains("meta/stats.json: changed"), "{text}");
+    std::fs::write(&stats, &good).unwrap();
+    // removed, and a file nobody recorded
+    let tasks = fresh.join("meta/tasks.parquet");
+    let t = std::fs::read(&tasks).unwrap();
+    std::fs::remove_file(&tasks).unwrap();
+    std::fs::write(fresh.join("data/chunk-000/extra.parquet"), b"x").unwrap();
+    let (ok, text) = verify(fresh);
+    assert!(
+        !ok && text.contains("meta/tasks.parquet: missing"),
+        "{text}"
+    );
+    assert!(
+        text.contains("data/chunk-000/extra.parquet: not in the record"),
+        "{text}"
+    );
+    std::fs::write(&tasks, &t).unwrap();
+    std::fs::remove_file(fresh.join("data/chunk-000/extra.parquet")).unwrap();
+    assert!(verify(fresh).0);
+    // a dataset without a record is named as such
+    std::fs::remove_file(fresh.join("meta/haptic_twin_files.json")).unwrap();
+    let (ok, text) = verify(fresh);
+    assert!(!ok && text.contains("no digests recorded"), "{text}");
 }
 
 #[test]

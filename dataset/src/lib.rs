@@ -12,6 +12,7 @@
 //! meta/tasks.parquet                               task string (pandas index) -> task_index
 //! meta/episodes/chunk-000/file-000.parquet         one row per episode, with outcome columns
 //! meta/haptic_twin.json                            how `generate` made it (plan, arguments)
+//! meta/haptic_twin_files.json                      SHA-256 and length of every file written (`digests`)
 //! meta/rewards/{calibration.json,steps.parquet,episodes.parquet}   after `haptic-twin reward`
 //! data/chunk-{c:03}/file-{f:03}.parquet            one episode per file (file = episode % 1000)
 //! ```
@@ -28,7 +29,9 @@
 //! LeRobot's `timestamp`, `frame_index`, `episode_index`, `index`, `task_index`.
 
 pub mod columns;
+pub mod digests;
 pub mod encode;
+mod footer;
 pub mod info;
 pub mod merge;
 pub mod plan;

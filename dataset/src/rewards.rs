@@ -81,7 +81,8 @@ pub fn reward_inputs(ds: &Dataset, lead: f32) -> Result<Vec<EpisodeInput>, Datas
         let n = ep.len();
         // the data file's rows must be as wide as info.json says
         for (key, values, width) in [(TACTILE, t, 200), (STATE, state, ws), (ACTION, action, wa)] {
-            if values.len() != n * width {
+            // widths come from info.json: the product must not overflow
+            if n.checked_mul(width) != Some(values.len()) {
                 return Err(DatasetError::format(
                     &ds.data_path(&ep.meta),
                     format!(
@@ -189,7 +190,15 @@ pub fn write_reward_tables(root: &Path, out: &RewardOutput) -> Result<(), Datase
         ("damage".into(), ebool(|r| r.damage)),
         ("z_epi".into(), ef64(|r| r.z_epi)),
     ])?;
-    write_parquet(&dir.join("episodes.parquet"), &eps)
+    write_parquet(&dir.join("episodes.parquet"), &eps)?;
+    // the dataset's record of its files (when it keeps one) vouches for these too
+    let rel = |f: &str| format!("{REWARDS_DIR}/{f}");
+    let files = [
+        rel("calibration.json"),
+        rel("steps.parquet"),
+        rel("episodes.parquet"),
+    ];
+    crate::digests::record_written(root, &files.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 /// Per-frame SA-RWFM weights and chunk z-scores, and per-episode z-scores, read back

@@ -3,6 +3,8 @@
 //! `info.json`, each atomically: a run killed at any point leaves a dataset of the
 //! episodes committed before, and `info.json`'s `total_episodes` is the commit record
 //! (rows of the episodes table past it are ignored and overwritten on resume).
+//! Every file it writes is recorded with its SHA-256 in `meta/haptic_twin_files.json`
+//! ([`crate::digests`]), rewritten just before `info.json`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,6 +19,7 @@ use parquet::errors::ParquetError;
 use parquet::file::properties::WriterProperties;
 
 use super::columns::{f64_column, i64_list_column};
+use super::digests::{Digests, FileDigest};
 use super::encode::{EncodedEpisode, ROBOT_TYPE};
 use super::info::{CHUNKS_SIZE, Feature, Info};
 use super::reader::{Dataset, EpisodeMeta};
@@ -25,6 +28,12 @@ use super::{DatasetError, write_atomic};
 
 /// The episodes table's path.
 pub const EPISODES_FILE: &str = "meta/episodes/chunk-000/file-000.parquet";
+/// The tasks table's path.
+const TASKS_FILE: &str = "meta/tasks.parquet";
+/// The statistics' path.
+const STATS_FILE: &str = "meta/stats.json";
+/// The info's path: written last, the commit record.
+const INFO_FILE: &str = "meta/info.json";
 
 /// An episode as kept by the writer: its table row and statistics.
 #[derive(Debug, Clone)]
@@ -42,6 +51,7 @@ pub struct DatasetWriter {
     info: Info,
     tasks: Vec<String>,
     episodes: Vec<CommittedEpisode>,
+    digests: Digests,
 }
 
 /// Serialises a record batch to parquet bytes (snappy, deterministic).
@@ -60,12 +70,18 @@ fn parquet_bytes(batch: &RecordBatch) -> Result<Vec<u8>, ParquetError> {
 
 /// Writes a record batch as the parquet file `path` (snappy, deterministic), atomically.
 pub fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<(), DatasetError> {
+    write_parquet_digest(path, batch).map(|_| ())
+}
+
+/// [`write_parquet`], returning the digest of the bytes written.
+fn write_parquet_digest(path: &Path, batch: &RecordBatch) -> Result<FileDigest, DatasetError> {
     let bytes = parquet_bytes(batch).map_err(|source| DatasetError::Parquet {
         path: path.to_path_buf(),
         what: "cannot encode parquet",
         source,
     })?;
-    Ok(write_atomic(path, &bytes)?)
+    write_atomic(path, &bytes)?;
+    Ok(FileDigest::of(&bytes))
 }
 
 /// A record batch from named columns, every field nullable (as pyarrow writes them).
@@ -109,11 +125,12 @@ impl DatasetWriter {
         if let Some(sensor) = sensor {
             info.extra.insert(TACTILE_SENSOR_KEY.into(), sensor);
         }
-        let w = DatasetWriter {
+        let mut w = DatasetWriter {
             root: root.to_path_buf(),
             info,
             tasks: vec![],
             episodes: vec![],
+            digests: Digests::new(),
         };
         // an empty dataset is a valid one
         w.write_meta()?;
@@ -131,12 +148,23 @@ impl DatasetWriter {
                 meta: m.clone(),
                 stats: m.stats.clone(),
             })
-            .collect();
+            .collect::<Vec<CommittedEpisode>>();
+        // the record of the committed files; a dataset written before records were
+        // kept gets one from its committed files as they are now
+        let mut digests = Digests::read(root)?.unwrap_or_else(Digests::new);
+        for m in &episodes {
+            let rel = ds.info().data_file(m.meta.data_chunk, m.meta.data_file);
+            if let std::collections::btree_map::Entry::Vacant(e) = digests.files.entry(rel) {
+                let d = FileDigest::of_file(&root.join(e.key()))?;
+                e.insert(d);
+            }
+        }
         Ok(DatasetWriter {
             root: root.to_path_buf(),
             info: ds.info().clone(),
             tasks: ds.tasks().to_vec(),
             episodes,
+            digests,
         })
     }
 
@@ -199,7 +227,8 @@ impl DatasetWriter {
         }
         let data = batch(cols)?;
         let rel = self.info.data_file(chunk, file);
-        write_parquet(&self.root.join(&rel), &data)?;
+        let digest = write_parquet_digest(&self.root.join(&rel), &data)?;
+        self.digests.files.insert(rel, digest);
         let meta = EpisodeMeta {
             episode_index: index,
             tasks: vec![ep.task.clone()],
@@ -232,13 +261,12 @@ impl DatasetWriter {
         self.write_meta()
     }
 
-    /// Rewrites the episodes table, tasks, stats and (last) info.
-    fn write_meta(&self) -> Result<(), DatasetError> {
-        write_parquet(&self.root.join(EPISODES_FILE), &self.episodes_batch()?)?;
-        write_parquet(
-            &self.root.join("meta/tasks.parquet"),
-            &tasks_batch(&self.tasks)?,
-        )?;
+    /// Rewrites the episodes table, tasks, stats, the files' record and (last) info.
+    fn write_meta(&mut self) -> Result<(), DatasetError> {
+        let d = write_parquet_digest(&self.root.join(EPISODES_FILE), &self.episodes_batch()?)?;
+        self.digests.files.insert(EPISODES_FILE.into(), d);
+        let d = write_parquet_digest(&self.root.join(TASKS_FILE), &tasks_batch(&self.tasks)?)?;
+        self.digests.files.insert(TASKS_FILE.into(), d);
         let mut stats = serde_json::Map::new();
         for key in self.info.features.keys() {
             let parts: Vec<&FeatureStats> = self
@@ -254,14 +282,27 @@ impl DatasetWriter {
                 stats.insert(key.clone(), m.into());
             }
         }
-        let path = self.root.join("meta/stats.json");
+        let path = self.root.join(STATS_FILE);
         let bytes = serde_json::to_vec_pretty(&serde_json::Value::from(stats))
             .map_err(|e| DatasetError::json(&path, e))?;
         write_atomic(&path, &bytes)?;
-        let path = self.root.join("meta/info.json");
+        self.digests
+            .files
+            .insert(STATS_FILE.into(), FileDigest::of(&bytes));
+        // the plan that `generate` and `merge` write before the first commit
+        let plan = self.root.join(crate::plan::PLAN_FILE);
+        if plan.exists() {
+            let d = FileDigest::of_file(&plan)?;
+            self.digests.files.insert(crate::plan::PLAN_FILE.into(), d);
+        }
+        let path = self.root.join(INFO_FILE);
         let bytes = serde_json::to_value(&self.info)
             .and_then(|info| serde_json::to_vec_pretty(&info))
             .map_err(|e| DatasetError::json(&path, e))?;
+        self.digests
+            .files
+            .insert(INFO_FILE.into(), FileDigest::of(&bytes));
+        self.digests.write(&self.root)?;
         Ok(write_atomic(&path, &bytes)?)
     }
 

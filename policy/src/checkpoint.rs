@@ -64,6 +64,11 @@ pub struct CheckpointMeta {
     pub num_params: usize,
     /// Training state, for resuming.
     pub train: Option<TrainState>,
+    /// SHA-256 of the weights file as written (64 hex digits); loading refuses a
+    /// weights file that does not match. Checkpoints saved before it was recorded
+    /// have none and load unchecked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_sha256: Option<String>,
 }
 
 /// The files of a checkpoint named by a folder or by its `.safetensors` weights file.
@@ -123,19 +128,44 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     haptic_common::write_atomic(path, bytes).map_err(|e| PolicyError::io(&e.path, e.source))
 }
 
-/// Saves a safetensors file through a temporary name.
+/// Saves a safetensors file through a temporary name; returns the SHA-256 of what
+/// was written.
 pub(crate) fn save_tensors_atomic(
     map: &std::collections::HashMap<String, candle_core::Tensor>,
     path: &Path,
-) -> Result<()> {
+) -> Result<String> {
     let tmp = haptic_common::fs::temp_path_beside(path)
         .map_err(|e| PolicyError::io(&e.path, e.source))?;
     candle_core::safetensors::save(map, &tmp).map_err(|source| PolicyError::Safetensors {
         path: path.to_path_buf(),
         source,
     })?;
+    let (sha, _) =
+        haptic_common::digest::sha256_file(tmp.as_ref()).map_err(|e| PolicyError::io(path, e))?;
     tmp.persist(path)
-        .map_err(|e| PolicyError::io(path, e.error))
+        .map_err(|e| PolicyError::io(path, e.error))?;
+    Ok(sha)
+}
+
+/// Checks a checkpoint's weights file against the digest its config recorded.
+pub fn verify_weights(dir: &Path, meta: &CheckpointMeta) -> Result<()> {
+    let Some(want) = &meta.weights_sha256 else {
+        return Ok(());
+    };
+    let paths = CheckpointPaths::of(dir);
+    let (got, len) = haptic_common::digest::sha256_file(&paths.weights)
+        .map_err(|e| PolicyError::io(&paths.weights, e))?;
+    if &got != want {
+        return Err(PolicyError::bad_input(
+            paths.weights.display().to_string(),
+            format!(
+                "the weights file ({len} bytes) has SHA-256 {got}, {} recorded {want} when it \
+                 was saved: the file was truncated or changed since (re-copy or retrain it)",
+                paths.config.display()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Saves a model's weights and config as checkpoint `dir` (a folder, created if
@@ -164,13 +194,14 @@ pub fn save_model_weights(
         .iter()
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
-    save_tensors_atomic(&map, &paths.weights)?;
+    let sha = save_tensors_atomic(&map, &paths.weights)?;
     let meta = CheckpointMeta {
         format: FORMAT.to_string(),
         model: model.config().clone(),
         init_seed: params.seed(),
         num_params: params.num_params(),
         train,
+        weights_sha256: Some(sha),
     };
     let path = paths.config;
     let json = serde_json::to_vec_pretty(&meta).map_err(|source| PolicyError::Json {
@@ -213,12 +244,25 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
     Ok(meta)
 }
 
-/// Loads the model of checkpoint `dir` (CPU; a folder or `NAME.safetensors`). A weights file with a missing,
-/// misshapen or unknown tensor is an error naming the tensor.
+/// Loads the model of checkpoint `dir` (CPU; a folder or `NAME.safetensors`). A
+/// weights file that does not match its recorded digest is refused by name; one with
+/// a missing, misshapen or unknown tensor is an error naming the tensor.
 pub fn load_model(dir: &Path) -> Result<(FlowModel, ParamStore, CheckpointMeta)> {
     let meta = read_meta(dir)?;
-    let params = ParamStore::new(meta.init_seed);
+    verify_weights(dir, &meta)?;
+    // the weights are f32, so the file holds at most len / 4 of them: the config (outside
+    // input) may not build a model of gigabytes before the file is read. Twice that
+    // plus 4 M values, so that a file short of some tensors still gets them named.
+    let weights = CheckpointPaths::of(dir).weights;
+    let len = std::fs::metadata(&weights)
+        .map_err(|e| PolicyError::io(&weights, e))?
+        .len();
+    let budget = usize::try_from(len / 4)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(2)
+        .saturating_add(1 << 22);
+    let params = ParamStore::new(meta.init_seed).with_budget(budget);
     let model = FlowModel::new(&meta.model, params.var_builder(&Device::Cpu))?;
-    params.load(&CheckpointPaths::of(dir).weights)?;
+    params.load(&weights)?;
     Ok((model, params, meta))
 }

@@ -130,7 +130,7 @@ impl TeacherTargets {
             TARGETS_INDEX.to_string(),
             Tensor::from_vec(self.sample_index.clone(), n, self.actions.device())?,
         );
-        crate::checkpoint::save_tensors_atomic(&map, path)
+        crate::checkpoint::save_tensors_atomic(&map, path).map(|_| ())
     }
 
     /// Reads a cache for chunks of `chunk_len × action_dim`; errors name the missing

@@ -38,6 +38,9 @@ fn wrong_shape_missing_or_unknown_tensor_is_an_error_naming_it() {
     let tmp = tempdir("bad-tensors");
     let dir = tmp.path();
     save_model(dir, &model, &params, None).unwrap();
+    // these files are rewritten tensor by tensor below: without the digest (as
+    // checkpoints saved before it was recorded) the loader's own checks are reached
+    drop_digest(dir);
     let path = dir.join(WEIGHTS_FILE);
     let good: HashMap<String, Tensor> =
         candle_core::safetensors::load(&path, &Device::Cpu).unwrap();
@@ -170,6 +173,61 @@ fn resume_continues_exactly_and_the_csv_drops_rows_after_the_checkpoint() {
         .collect();
     assert_eq!(steps, vec!["1", "2", "3", "4", "5", "6"]);
     assert!(text.starts_with("step,loss_total,"));
+}
+
+/// Removes `weights_sha256` from a checkpoint's config.
+fn drop_digest(dir: &std::path::Path) {
+    let path = dir.join(CONFIG_FILE);
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert!(
+        v.as_object_mut()
+            .unwrap()
+            .remove("weights_sha256")
+            .is_some()
+    );
+    std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn a_truncated_or_edited_weights_file_is_refused_by_its_digest() {
+    let cfg = tiny_cfg(PolicyKind::Baseline, ObsMode::State);
+    let (model, params) = FlowModel::init(&cfg, 4).unwrap();
+    let tmp = tempdir("digest");
+    let dir = tmp.path();
+    save_model(dir, &model, &params, None).unwrap();
+    let path = dir.join(WEIGHTS_FILE);
+    let good = std::fs::read(&path).unwrap();
+    let meta = read_meta(dir).unwrap();
+    let sha = meta.weights_sha256.clone().unwrap();
+    assert_eq!(sha, haptic_common::digest::sha256(&good));
+    assert!(load_model(dir).is_ok());
+
+    // truncated (a copy cut short): refused by name, before any tensor is read
+    std::fs::write(&path, &good[..good.len() / 2]).unwrap();
+    let msg = load_model(dir).unwrap_err().to_string();
+    assert!(
+        msg.contains(&path.display().to_string()) && msg.contains("truncated or changed"),
+        "{msg}"
+    );
+    assert!(msg.contains(&sha), "{msg}");
+    // one weight's byte changed: still a valid safetensors file, refused all the same
+    let mut edited = good.clone();
+    let last = edited.len() - 1;
+    edited[last] ^= 0x40;
+    std::fs::write(&path, &edited).unwrap();
+    assert!(candle_core::safetensors::load(&path, &Device::Cpu).is_ok());
+    let msg = FlowPolicy::from_checkpoint(dir, 0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(msg.contains("truncated or changed"), "{msg}");
+    // the same file under a config without a digest (an older checkpoint) loads
+    drop_digest(dir);
+    assert!(load_model(dir).is_ok());
+    // and the saved bytes load again once restored
+    std::fs::write(&path, &good).unwrap();
+    assert!(load_model(dir).is_ok());
 }
 
 #[test]
