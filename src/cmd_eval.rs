@@ -12,7 +12,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 /// `haptic-twin eval`.
 #[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct EvalArgs {
+    #[command(subcommand)]
+    pub action: Option<EvalAction>,
     /// Policies, comma-separated: `expert`, a checkpoint folder, a policy server
     /// `ws://HOST:PORT` (the openpi WebSocket protocol), or LABEL=SPEC.
     #[arg(long, required = true, value_delimiter = ',')]
@@ -59,6 +62,12 @@ pub struct EvalArgs {
     /// `dead_taxels = [[0, 4, 4]]` (default: the shipped sensor, the datasets' own).
     #[arg(long)]
     pub sensor: Option<PathBuf>,
+    /// Physical parameters drawn per trial from its seed, the same for every policy:
+    /// a TOML file of ranges (`friction = [0.8, 1.2]`) or NAME=MIN..MAX,… with NAME
+    /// one of friction, mass, strength (the task objects'), torque (the gripper's
+    /// limit), kp, kv (the servos' gains; multipliers) and latency_ms (added).
+    #[arg(long)]
+    pub perturb: Option<String>,
     /// Checkpoint policies: scale of the sampler's starting noise, x_0 ~ N(0, s²)
     /// (default: each checkpoint's `noise_scale`; 1 samples as trained, 0 is
     /// deterministic).
@@ -85,6 +94,11 @@ pub struct EvalArgs {
     /// --resume, a DIR holding an interrupted evaluation is refused.
     #[arg(long, requires = "out")]
     pub resume: bool,
+    /// Run shard I of N (numbered from 0): the trials at plan positions p with
+    /// p % N == I, committed to --out DIR/trials/ and kept there for `eval merge`
+    /// (no report is written). With --resume a killed shard finishes its share.
+    #[arg(long, requires = "out", value_name = "I/N")]
+    pub shard: Option<String>,
     /// Gates, TASK=RATE (0..1 or N%); the exit code is non-zero when a policy misses one.
     #[arg(long, value_delimiter = ',')]
     pub min_success: Vec<String>,
@@ -101,8 +115,198 @@ pub struct EvalArgs {
     pub rerun: crate::cmd_rerun::RerunTarget,
 }
 
+/// `haptic-twin eval merge`.
+#[derive(clap::Subcommand)]
+pub enum EvalAction {
+    /// Merge the shards of `eval --shard I/N --out DIR` runs into the report one
+    /// unsharded run writes (byte for byte): the shards must come from one command
+    /// line and together hold every trial.
+    Merge {
+        /// The shards' --out folders, in any order.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Where the report goes.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The file in a shard's journal that keeps the command line it was run with (its
+/// `--shard`, `--out`, `--resume` and `--jobs` aside), for `eval merge`.
+const COMMAND_FILE: &str = "command.json";
+
+/// `eval`'s own arguments from the process's command line, less those that differ
+/// between the shards of one evaluation and change no trial.
+fn shard_command() -> Vec<String> {
+    let mut out = vec![];
+    let mut args = std::env::args().skip_while(|a| a != "eval").skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--shard" | "--out" | "--jobs" => {
+                args.next();
+            }
+            "--resume" => {}
+            _ if ["--shard=", "--out=", "--jobs="]
+                .iter()
+                .any(|p| a.starts_with(p)) => {}
+            _ => out.push(a),
+        }
+    }
+    out
+}
+
+/// Parses `I/N`.
+fn parse_shard(text: &str) -> Result<(usize, usize)> {
+    let bad = || anyhow::anyhow!("--shard {text}: expected I/N with 0 <= I < N, e.g. 0/4");
+    let (i, n) = text.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+/// Runs `eval merge`: the shards' trials gathered into `out/trials`, then the
+/// evaluation of their common command line resumed there, which runs nothing and
+/// writes the report.
+fn merge(shards: &[PathBuf], out: &std::path::Path) -> Result<ExitCode> {
+    use anyhow::{Context, bail};
+    let journal = out.join(haptic_eval::journal::JOURNAL_DIR);
+    if out.join("report.json").exists() || journal.exists() {
+        bail!(
+            "{} already holds an evaluation (report.json or trials/): merge into a new folder",
+            out.display()
+        );
+    }
+    let mut command: Option<(Vec<String>, PathBuf)> = None;
+    let mut plan: Option<(Vec<u8>, PathBuf)> = None;
+    let mut files: std::collections::BTreeMap<String, (Vec<u8>, PathBuf)> = Default::default();
+    for s in shards {
+        let dir = s.join(haptic_eval::journal::JOURNAL_DIR);
+        let cmd_path = dir.join(COMMAND_FILE);
+        let text = std::fs::read_to_string(&cmd_path).with_context(|| {
+            format!(
+                "{}: not an `eval --shard` folder ({} unreadable)",
+                s.display(),
+                cmd_path.display()
+            )
+        })?;
+        let args: Vec<String> = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| serde_json::from_value(v["args"].clone()).ok())
+            .with_context(|| format!("{}: no `args` list", cmd_path.display()))?;
+        match &command {
+            Some((first, from)) if *first != args => bail!(
+                "{} was run as `eval {}`, {} as `eval {}`: shards of one evaluation share their arguments",
+                s.display(),
+                args.join(" "),
+                from.display(),
+                first.join(" ")
+            ),
+            Some(_) => {}
+            None => command = Some((args, s.clone())),
+        }
+        let plan_path = dir.join(haptic_eval::journal::PLAN_FILE);
+        let p = std::fs::read(&plan_path).with_context(|| plan_path.display().to_string())?;
+        match &plan {
+            Some((first, from)) if *first != p => bail!(
+                "{} and {} hold different plans (their checkpoints or scenario files changed between the runs)",
+                plan_path.display(),
+                from.display()
+            ),
+            Some(_) => {}
+            None => plan = Some((p, plan_path.clone())),
+        }
+        for e in std::fs::read_dir(&dir).with_context(|| dir.display().to_string())? {
+            let path = e?.path();
+            let Some(name) = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .map(str::to_string)
+            else {
+                continue;
+            };
+            // the trial files: NNNNNN.json, NNNNNN its plan position
+            let trial = name
+                .strip_suffix(".json")
+                .is_some_and(|s| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()));
+            if !trial {
+                continue;
+            }
+            let bytes = std::fs::read(&path).with_context(|| path.display().to_string())?;
+            if let Some((other, from)) = files.get(&name) {
+                if *other != bytes {
+                    bail!(
+                        "trial {name} differs between {} and {}",
+                        from.display(),
+                        path.display()
+                    );
+                }
+                continue;
+            }
+            files.insert(name, (bytes, path));
+        }
+    }
+    let (Some((args, _)), Some((plan, plan_path))) = (command, plan) else {
+        bail!("no shard given");
+    };
+    let total = serde_json::from_slice::<serde_json::Value>(&plan)
+        .ok()
+        .and_then(|v| v["total"].as_u64())
+        .with_context(|| format!("{}: no `total`", plan_path.display()))?;
+    if files.len() as u64 != total {
+        bail!(
+            "the shards hold {} of the evaluation's {total} trials: merge every shard of it (`eval --shard I/N` for each I, finished; a killed one resumes with --resume)",
+            files.len()
+        );
+    }
+    std::fs::create_dir_all(&journal).with_context(|| journal.display().to_string())?;
+    haptic_common::write_atomic(&journal.join(haptic_eval::journal::PLAN_FILE), &plan)?;
+    for (name, (bytes, _)) in &files {
+        haptic_common::write_atomic(&journal.join(name), bytes)?;
+    }
+    let mut argv = vec!["eval".to_string()];
+    argv.extend(args.iter().cloned());
+    argv.extend(["--out".into(), out.display().to_string(), "--resume".into()]);
+    let a = <EvalCli as clap::Parser>::try_parse_from(&argv)
+        .with_context(|| format!("the shards' command line `{}`", argv.join(" ")))?
+        .eval;
+    eprintln!(
+        "merging {} shards: {} trials, `eval {}`",
+        shards.len(),
+        files.len(),
+        args.join(" ")
+    );
+    run_with(&a, Some(files.len()))
+}
+
+/// `eval`'s arguments on their own (to parse a shard's stored command line).
+#[derive(clap::Parser)]
+struct EvalCli {
+    #[command(flatten)]
+    eval: EvalArgs,
+}
+
 /// Runs `eval`; `Ok(FAILURE)` when a gate fails.
 pub fn run(a: &EvalArgs) -> Result<ExitCode> {
+    if let Some(EvalAction::Merge { shards, out }) = &a.action {
+        return merge(shards, out);
+    }
+    run_with(a, None)
+}
+
+/// Runs `eval`; `merged`: the trials `eval merge` gathered, all of which must be
+/// there (nothing is run).
+fn run_with(a: &EvalArgs, merged: Option<usize>) -> Result<ExitCode> {
+    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    if shard.is_some() && a.rerun.wanted() {
+        anyhow::bail!(
+            "--shard with --rerun: record the trials of one unsharded run instead (a shard's are not all of them)"
+        );
+    }
     let gates = a
         .min_success
         .iter()
@@ -148,6 +352,12 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             rtc_guidance: a.rtc_guidance,
             threshold: a.chunk_threshold,
             sensor: a.sensor.as_deref().map(Sensor::from_file).transpose()?,
+            perturb: a
+                .perturb
+                .as_deref()
+                .map(haptic_eval::Perturbation::parse)
+                .transpose()?
+                .unwrap_or_default(),
             ..LoopConfig::default()
         },
         jobs,
@@ -158,7 +368,7 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
         None => None,
     };
     let resumed = journal.as_ref().map_or(0, haptic_eval::Journal::resumed);
-    if let (Some(j), true) = (&journal, a.resume) {
+    if let (Some(j), true) = (&journal, a.resume && merged.is_none()) {
         if resumed == 0 {
             eprintln!(
                 "--resume: no finished trial in {}: running all {}",
@@ -206,6 +416,27 @@ pub fn run(a: &EvalArgs) -> Result<ExitCode> {
             if t.success { "success" } else { "failure" }
         ));
     };
+    if let (Some(total), Some(j)) = (merged, &journal)
+        && resumed != j.total()
+    {
+        anyhow::bail!(
+            "the shards hold {total} of the evaluation's {} trials ({resumed} of them readable)",
+            j.total(),
+        );
+    }
+    if let (Some((i, n)), Some(j)) = (shard, journal.as_mut()) {
+        let ran = haptic_eval::run_shard(&cfg, j, (i, n), &progress)?;
+        pb.finish_and_clear();
+        let json = serde_json::to_vec_pretty(&serde_json::json!({ "args": shard_command() }))?;
+        haptic_common::write_atomic(&j.dir().join(COMMAND_FILE), &json)?;
+        let share = (0..j.total()).filter(|p| p % n == i).count();
+        eprintln!(
+            "shard {i}/{n}: {share} of the evaluation's {} trials are in {} ({ran} run now); `haptic-twin eval merge` the shards' folders for the report",
+            j.total(),
+            j.dir().display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let rep = match journal.as_mut() {
         Some(j) => haptic_eval::run_journaled(&cfg, j, &progress)?,
         None => haptic_eval::run_with_progress(&cfg, &progress)?,

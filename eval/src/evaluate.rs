@@ -1,6 +1,7 @@
 //! Running an evaluation ([`EvalConfig`]): the plan of paired trials run on `jobs`
 //! threads ([`run`], [`run_with_progress`]; [`run_journaled`] commits each to a
-//! [`Journal`] and runs only those it lacks), and the summary of the trials into the
+//! [`Journal`] and runs only those it lacks; [`run_shard`] runs one shard's share of
+//! them into its journal, for `eval merge`), and the summary of the trials into the
 //! report's cells, means and paired tests, with the reward calibrated once over all
 //! of them. Touches the twin through the trials.
 
@@ -44,12 +45,55 @@ pub fn run_journaled(
     run_planned(cfg, Some(journal), progress)
 }
 
+/// Runs shard `index` of `count` of the plan into `journal`: the trials at plan
+/// positions `p` with `p % count == index` that it lacks. A trial is the same at its
+/// plan position whichever shard runs it, so the shards' journals merged give the
+/// unsharded run's trials; no report is made. Returns how many trials it ran.
+pub fn run_shard(
+    cfg: &EvalConfig,
+    journal: &mut Journal,
+    (index, count): (usize, usize),
+    progress: &(dyn Fn(&TrialResult) + Sync),
+) -> Result<usize> {
+    if count == 0 || index >= count {
+        return Err(EvalError::Invalid(format!(
+            "--shard {index}/{count}: I must be in 0..N (shards are numbered from 0)"
+        )));
+    }
+    let (done, _, _) = run_trials(cfg, Some(journal), Some((index, count)), progress)?;
+    Ok(done.ran)
+}
+
+/// Trials of a plan after a run: each position's run, if it was run or read back.
+struct Done {
+    runs: Vec<Option<TrialRun>>,
+    ran: usize,
+}
+
 fn run_planned(
     cfg: &EvalConfig,
     journal: Option<&mut Journal>,
     progress: &(dyn Fn(&TrialResult) + Sync),
 ) -> Result<EvalReport> {
     let t0 = Instant::now();
+    let (done, tasks, hz) = run_trials(cfg, journal, None, progress)?;
+    let runs = done
+        .runs
+        .into_iter()
+        .collect::<Option<Vec<TrialRun>>>()
+        .ok_or_else(|| EvalError::Invalid("a planned trial was not run".into()))?;
+    let mut report = summarise(cfg, tasks, &hz, runs);
+    report.timing.wall_s = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// Runs the plan's trials that `journal` lacks (those of shard `only`, if given).
+fn run_trials(
+    cfg: &EvalConfig,
+    journal: Option<&mut Journal>,
+    only: Option<(usize, usize)>,
+    progress: &(dyn Fn(&TrialResult) + Sync),
+) -> Result<(Done, Vec<String>, Vec<f64>)> {
     validate(cfg)?;
     cfg.loop_cfg.validate()?;
     let scenarios = cfg
@@ -57,6 +101,7 @@ fn run_planned(
         .iter()
         .map(|s| Scenario::resolve(s))
         .collect::<haptic_tasks::Result<Vec<_>>>()?;
+    cfg.loop_cfg.perturb.check(&scenarios)?;
     // task indices up front: a policy that does not know a task fails before any trial
     let mut task_index = vec![];
     for p in &cfg.policies {
@@ -95,7 +140,10 @@ fn run_planned(
         Some(j) => (j.take_finished(&plan_keys(cfg, &tasks))?, Some(j)),
         None => ((0..plans.len()).map(|_| None).collect(), None),
     };
-    let todo: Vec<usize> = (0..plans.len()).filter(|&i| done[i].is_none()).collect();
+    let todo: Vec<usize> = (0..plans.len())
+        .filter(|&i| done[i].is_none() && only.is_none_or(|(k, n)| i % n == k))
+        .collect();
+    let ran = todo.len();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(cfg.jobs)
         .build()
@@ -127,14 +175,8 @@ fn run_planned(
     for (i, r) in runs {
         done[i] = Some(r?);
     }
-    let runs = done
-        .into_iter()
-        .collect::<Option<Vec<TrialRun>>>()
-        .ok_or_else(|| EvalError::Invalid("a planned trial was not run".into()))?;
     let hz: Vec<f64> = scenarios.iter().map(|s| s.control_hz).collect();
-    let mut report = summarise(cfg, tasks, &hz, runs);
-    report.timing.wall_s = t0.elapsed().as_secs_f64();
-    Ok(report)
+    Ok((Done { runs: done, ran }, tasks, hz))
 }
 
 /// Rewards, cells, means and paired tests from the trials (in plan order).

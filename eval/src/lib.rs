@@ -23,9 +23,15 @@
 //! - **Journal**: with a [`Journal`] ([`run_journaled`]; `eval --out DIR`), each
 //!   finished trial is committed to `DIR/trials/` at once, and an interrupted
 //!   evaluation resumed from there runs only the missing trials, its report the same
-//!   bit for bit ([`journal`]).
+//!   bit for bit ([`journal`]). [`run_shard`] runs one shard's share of the plan into
+//!   its journal (`eval --shard I/N`); the shards' journals gathered in one folder
+//!   and resumed there give the unsharded report (`eval merge`).
 //! - **Sensor**: tactile policies read the shipped sensor unless
 //!   [`LoopConfig::sensor`] names another ([`sensor`]); nothing else depends on it.
+//! - **Perturbations**: with [`LoopConfig::perturb`] each trial draws physical
+//!   parameters (object friction, mass and strength, gripper torque, servo gains,
+//!   latency) from its seed, the same for every policy ([`perturb`]); the values go
+//!   into each trial's result.
 //!
 //! The crate root holds only the modules and the re-exports of the names callers use:
 //! the report types (`summary`), what to evaluate (`config`), running an evaluation
@@ -36,6 +42,7 @@ pub mod error;
 mod evaluate;
 mod gate;
 pub mod journal;
+pub mod perturb;
 pub mod report;
 pub mod runner;
 pub mod sensor;
@@ -44,9 +51,10 @@ pub mod stats;
 mod summary;
 
 pub use config::EvalConfig;
-pub use evaluate::{run, run_journaled, run_with_progress};
+pub use evaluate::{run, run_journaled, run_shard, run_with_progress};
 pub use gate::{Gate, check_gates};
 pub use journal::Journal;
+pub use perturb::Perturbation;
 pub use runner::{FailureKind, LoopConfig, Mode, RoundTrip, TrialResult, TrialRun, TrialTiming};
 pub use sensor::Sensor;
 pub use spec::{Driver, PolicyMaker, PolicySpec};

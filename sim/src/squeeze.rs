@@ -132,7 +132,7 @@ pub fn squeeze_mjcf(object: &ObjectSpec, yaw: f64) -> Result<String> {
     root.push(scene::defaults());
     root.push(Element::new("asset").child(tactile::skin_mesh_element()));
     let mut world = Element::new("worldbody");
-    world.push(o.element());
+    world.push(o.element(crate::scene::PAD_CONTACT[0]));
     let mut sensors = Element::new("sensor");
     let mut actuators = Element::new("actuator");
     let servo = Sts3215::V12;

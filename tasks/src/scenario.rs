@@ -126,12 +126,20 @@ pub struct RobotSettings {
     /// set-up writes 50 % (29.4 N a finger on the parallel gripper; 1.0 is the servo's
     /// full 58.8 N).
     pub gripper_torque_limit: f64,
+    /// Multipliers of every servo's position gain kp and damping kv, each in
+    /// [0.1, 10] (1, 1: the STS3215's own): servos tuned differently.
+    pub servo_gain_scale: [f64; 2],
+    /// Multiplier of the fingertip pads' sliding friction (1.2), in [0.05, 5]: worn or
+    /// dusty pads. The compliant objects' wall plates meet the pads with it too.
+    pub pad_friction_scale: f64,
 }
 
 impl Default for RobotSettings {
     fn default() -> Self {
         RobotSettings {
             gripper_torque_limit: haptic_sim::robot::LEROBOT_GRIPPER_TORQUE_LIMIT,
+            servo_gain_scale: [1.0, 1.0],
+            pad_friction_scale: 1.0,
         }
     }
 }
@@ -272,6 +280,22 @@ impl Scenario {
                 "key `robot.gripper_torque_limit`: {l} is out of range (allowed: 0 < limit <= 1)"
             ));
         }
+        if let Some(g) = self
+            .robot
+            .servo_gain_scale
+            .iter()
+            .find(|g| !(**g >= 0.1 && **g <= 10.0))
+        {
+            return Err(format!(
+                "key `robot.servo_gain_scale`: {g} is out of range (allowed: 0.1..10 for kp and kv)"
+            ));
+        }
+        let f = self.robot.pad_friction_scale;
+        if !(0.05..=5.0).contains(&f) {
+            return Err(format!(
+                "key `robot.pad_friction_scale`: {f} is out of range (allowed: 0.05..5)"
+            ));
+        }
         let e = &self.expert;
         if !(e.grasp_height_m > 0.005 && e.grasp_height_m < 0.2) {
             return Err(format!(
@@ -330,8 +354,10 @@ impl Scenario {
         spec.fixtures = self.fixtures.clone();
         for arm in &mut spec.arms {
             arm.gripper_torque_limit = self.robot.gripper_torque_limit;
+            arm.servo_gain_scale = self.robot.servo_gain_scale;
         }
         spec.render = self.render;
+        spec.pad_friction_scale = self.robot.pad_friction_scale;
         spec
     }
 }

@@ -132,6 +132,9 @@ pub(super) struct Entry {
     /// 16 hex digits.
     qpos_hash: String,
     round_trip_ms: Option<RoundTripEntry>,
+    /// The physical parameters the trial drew (`--perturb`), in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    perturbation: Vec<(String, Exact)>,
     /// The trial's measured wall-clock split (s), kept so that a resumed run's timing
     /// adds up the trials it did not run again.
     physics_s: Exact,
@@ -166,6 +169,7 @@ impl Entry {
             reward,
             qpos_hash,
             round_trip_ms,
+            perturbation,
         } = result;
         let EpisodeInput {
             episode_index,
@@ -202,6 +206,10 @@ impl Entry {
                 max_ms: Exact(rt.max_ms),
                 simulated_ms: Exact(rt.simulated_ms),
             }),
+            perturbation: perturbation
+                .iter()
+                .map(|(k, v)| (k.clone(), Exact(*v)))
+                .collect(),
             physics_s: Exact(*physics_s),
             inference_s: Exact(*inference_s),
             rtc_unsupported: *rtc_unsupported,
@@ -261,6 +269,11 @@ impl Entry {
                     max_ms: rt.max_ms.0,
                     simulated_ms: rt.simulated_ms.0,
                 }),
+                perturbation: self
+                    .perturbation
+                    .into_iter()
+                    .map(|(k, v)| (k, v.0))
+                    .collect(),
             },
             reward_input: EpisodeInput {
                 episode_index: input.episode_index,
@@ -350,6 +363,7 @@ mod tests {
                     max_ms: f64::NAN,
                     simulated_ms: 33.3,
                 }),
+                perturbation: vec![("friction".into(), 0.1 + 0.7), ("latency_ms".into(), -0.0)],
             },
             reward_input: EpisodeInput {
                 episode_index: -4,

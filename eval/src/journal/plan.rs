@@ -248,6 +248,7 @@ fn loop_flag(key: &str) -> &str {
         "ensemble" => "--ensemble",
         "rtc" => "--rtc",
         "rtc_guidance" => "--rtc-guidance",
+        "perturb" => "--perturb",
         other => other,
     }
 }

@@ -86,6 +86,14 @@ pub fn markdown(r: &EvalReport) -> String {
             .sensor
             .as_ref()
             .map_or(String::new(), |s| format!(", {}", s.describe()))
+            + &if l.perturb.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", physics perturbed per trial (the same draw for every model): {}",
+                    l.perturb.describe()
+                )
+            }
     );
     let _ = writeln!(s, "## Per task\n");
     let kinds: Vec<&str> = FailureKind::ALL.iter().map(|k| k.name()).collect();
@@ -238,10 +246,32 @@ pub fn trials_csv(r: &EvalReport) -> Result<String> {
         source,
     };
     let mut w = csv_writer();
-    w.write_record(TRIALS_COLUMNS).map_err(bad)?;
+    // with --perturb, one more column per parameter: `perturb.NAME`, its drawn value
+    let perturbed: Vec<String> = r
+        .settings
+        .loop_cfg
+        .perturb
+        .ranges()
+        .iter()
+        .map(|(p, _, _)| format!("perturb.{}", p.name()))
+        .collect();
+    let mut header: Vec<&str> = TRIALS_COLUMNS.to_vec();
+    header.extend(perturbed.iter().map(String::as_str));
+    w.write_record(&header).map_err(bad)?;
     let latency_ms = r.settings.loop_cfg.latency_ms.to_string();
     for t in &r.trials {
-        w.serialize(TrialRow {
+        let drawn: Vec<String> = t.perturbation.iter().map(|(_, v)| v.to_string()).collect();
+        if drawn.len() != perturbed.len() {
+            return Err(EvalError::Invalid(format!(
+                "trial {} of `{}` on {} drew {} perturbed values, the report's settings name {}",
+                t.trial,
+                t.policy,
+                t.task,
+                drawn.len(),
+                perturbed.len()
+            )));
+        }
+        let row = TrialRow {
             policy: &t.policy,
             task: &t.task,
             trial: t.trial,
@@ -258,8 +288,8 @@ pub fn trials_csv(r: &EvalReport) -> Result<String> {
             latency_ms: &latency_ms,
             round_trip_mean_ms: t.round_trip_ms.map(|rt| format!("{:.3}", rt.mean_ms)),
             round_trip_max_ms: t.round_trip_ms.map(|rt| format!("{:.3}", rt.max_ms)),
-        })
-        .map_err(bad)?;
+        };
+        w.serialize((row, drawn)).map_err(bad)?;
     }
     csv_text(w, TRIALS_CSV_FILE)
 }

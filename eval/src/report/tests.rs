@@ -49,6 +49,7 @@ fn trial(
         reward,
         qpos_hash,
         round_trip_ms,
+        perturbation: vec![],
     }
 }
 

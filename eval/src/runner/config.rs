@@ -1,10 +1,12 @@
 //! The closed loop's settings: sync or async ([`Mode`]), latency, chunk steps,
 //! async threshold and merge weight, temporal ensembling, real-time chunking and the
-//! sensor ([`LoopConfig`]), with their checks. Pure settings; touches nothing.
+//! sensor and the physical perturbations ([`LoopConfig`]), with their checks. Pure
+//! settings; touches nothing.
 
 use serde::Serialize;
 
 use crate::error::{EvalError, Result};
+use crate::perturb::Perturbation;
 use crate::sensor::Sensor;
 
 /// How chunks are requested and executed.
@@ -64,6 +66,17 @@ pub struct LoopConfig {
     /// unguided, so that only the replacement of the queue is left).
     #[serde(skip_serializing_if = "is_paper_guidance")]
     pub rtc_guidance: f32,
+    /// Physical parameters drawn per trial from the trial's seed (`eval --perturb`;
+    /// none by default), written as `NAME=MIN..MAX,…`.
+    #[serde(
+        skip_serializing_if = "Perturbation::is_empty",
+        serialize_with = "perturb_text"
+    )]
+    pub perturb: Perturbation,
+}
+
+fn perturb_text<S: serde::Serializer>(p: &Perturbation, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&p.describe())
 }
 
 fn is_paper_guidance(b: &f32) -> bool {
@@ -82,6 +95,7 @@ impl Default for LoopConfig {
             ensemble: None,
             rtc: false,
             rtc_guidance: haptic_policy::rtc::MAX_GUIDANCE,
+            perturb: Perturbation::none(),
         }
     }
 }

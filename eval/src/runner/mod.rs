@@ -88,8 +88,26 @@ pub struct TrialPlan<'a> {
     pub keep_record: bool,
 }
 
-/// Runs one trial.
+/// Runs one trial; with perturbations, in the scenario and loop its seed draws
+/// (the values go into its result).
 pub fn run_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
+    if plan.loop_cfg.perturb.is_empty() {
+        return run_plain(plan);
+    }
+    let drawn = plan.loop_cfg.perturb.draw(plan.seed);
+    let (scenario, extra_ms) = crate::perturb::Perturbation::apply(&drawn, plan.scenario)?;
+    let mut loop_cfg = plan.loop_cfg.clone();
+    loop_cfg.latency_ms += extra_ms;
+    let mut run = run_plain(&TrialPlan {
+        scenario: &scenario,
+        loop_cfg: &loop_cfg,
+        ..*plan
+    })?;
+    run.result.perturbation = drawn;
+    Ok(run)
+}
+
+fn run_plain(plan: &TrialPlan<'_>) -> Result<TrialRun> {
     match plan.driver {
         Driver::Expert => run_expert_trial(plan),
         Driver::Policy(maker) => run_policy_trial(plan, maker),

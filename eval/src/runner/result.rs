@@ -93,6 +93,19 @@ pub struct TrialResult {
     /// and largest, beside the simulated latency the loop applied. Measured, so not
     /// the same from run to run (`None` for local policies and the expert).
     pub round_trip_ms: Option<RoundTrip>,
+    /// The physical parameters this trial drew (`eval --perturb`), in
+    /// [`crate::perturb::Param::ALL`]'s order; empty without perturbations.
+    #[serde(skip_serializing_if = "Vec::is_empty", serialize_with = "as_map")]
+    pub perturbation: Vec<(String, f64)>,
+}
+
+fn as_map<S: serde::Serializer>(v: &[(String, f64)], s: S) -> std::result::Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(v.len()))?;
+    for (k, x) in v {
+        m.serialize_entry(k, x)?;
+    }
+    m.end()
 }
 
 /// Measured round trips of a trial's requests to a remote policy (ms).

@@ -60,6 +60,7 @@ pub(super) fn run_expert_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
             reward: None,
             qpos_hash: outcome.qpos_hash,
             round_trip_ms: None,
+            perturbation: vec![],
         },
         reward_input,
         timing: TrialTiming {
@@ -280,6 +281,7 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
             reward: None,
             qpos_hash: outcome.qpos_hash,
             round_trip_ms,
+            perturbation: vec![],
         },
         reward_input,
         rtc_unsupported: plan.loop_cfg.rtc && !lp.rtc,

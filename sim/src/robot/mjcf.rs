@@ -330,8 +330,8 @@ fn actuator_element(spec: &ArmSpec, joint: &urdf_rs::Joint) -> Element {
         .attr("name", &name)
         .attr("joint", &name)
         .attr("gear", num(gear))
-        .attr("kp", num(spec.servo.kp()))
-        .attr("kv", num(spec.servo.kv()))
+        .attr("kp", num(spec.servo.kp() * spec.servo_gain_scale[0]))
+        .attr("kv", num(spec.servo.kv() * spec.servo_gain_scale[1]))
         .attr(
             "ctrlrange",
             nums(&[joint.limit.lower * gear, joint.limit.upper * gear]),

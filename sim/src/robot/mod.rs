@@ -57,6 +57,10 @@ pub struct ArmSpec {
     /// (`shared/facts/so101.md`), so the parallel gripper squeezes with at most
     /// 0.5 x 58.8 = 29.4 N a finger.
     pub gripper_torque_limit: f64,
+    /// Multipliers of the servos' position gain kp and damping kv (1, 1: the
+    /// STS3215's own, see [`crate::servo`]): servos tuned differently, for robustness
+    /// sweeps.
+    pub servo_gain_scale: [f64; 2],
 }
 
 /// LeRobot's torque limit on SO-101 gripper servos (share of stall torque).
@@ -84,6 +88,7 @@ impl ArmSpec {
             base_pos: [0.0, ARM_SPACING / 2.0, BASE_HEIGHT_OFFSET],
             base_yaw: 0.0,
             gripper_torque_limit: LEROBOT_GRIPPER_TORQUE_LIMIT,
+            servo_gain_scale: [1.0, 1.0],
         }
     }
 
@@ -99,6 +104,7 @@ impl ArmSpec {
             base_pos: [0.0, -ARM_SPACING / 2.0, BASE_HEIGHT_OFFSET],
             base_yaw: 0.0,
             gripper_torque_limit: LEROBOT_GRIPPER_TORQUE_LIMIT,
+            servo_gain_scale: [1.0, 1.0],
         }
     }
 

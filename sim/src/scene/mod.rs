@@ -76,6 +76,22 @@ pub struct SceneSpec {
     pub gravity: [f64; 3],
     /// Give the fingertip pads their taxel skins and tactile sensors.
     pub tactile: bool,
+    /// Multiplier of the pads' sliding friction (and of the compliant objects' plates,
+    /// which share it): 1 for the elastomer's own; a robustness sweep's slicker or
+    /// grippier grasp.
+    pub pad_friction_scale: f64,
+}
+
+/// The pads' `friction` attribute at `scale` times the elastomer's sliding friction.
+pub fn pad_friction(scale: f64) -> String {
+    if scale == 1.0 {
+        return PAD_CONTACT[0].to_string();
+    }
+    let mut parts: Vec<String> = PAD_CONTACT[0].split(' ').map(str::to_string).collect();
+    if let Some(mu) = parts.first().and_then(|p| p.parse::<f64>().ok()) {
+        parts[0] = crate::xml::num(mu * scale);
+    }
+    parts.join(" ")
 }
 
 /// Where the repository's `assets/` folder is: `HAPTIC_TWIN_ASSETS` if set, else the
@@ -100,6 +116,7 @@ impl SceneSpec {
             timestep: TIMESTEP,
             gravity: [0.0, 0.0, -9.81],
             tactile: true,
+            pad_friction_scale: 1.0,
         }
     }
 
@@ -168,7 +185,7 @@ impl SceneSpec {
                         .attr("specular", "0 0 0"),
                 ),
         );
-        root.push(defaults());
+        root.push(defaults_with(self.pad_friction_scale));
         root.push(
             Element::new("asset")
                 .child(
@@ -275,7 +292,7 @@ impl SceneSpec {
             world.children.extend(f.elements());
         }
         for o in &self.objects {
-            world.push(o.element());
+            world.push(o.element(&pad_friction(self.pad_friction_scale)));
         }
         root.push(world);
         if !equality.children.is_empty() {
@@ -309,6 +326,11 @@ pub fn physics_elements(timestep: f64, gravity: [f64; 3]) -> [Element; 2] {
 
 /// The contact classes: `static`, `object`, `robot` and its `pad`.
 pub fn defaults() -> Element {
+    defaults_with(1.0)
+}
+
+/// [`defaults`] with the pads' friction at `pad_friction_scale` times their own.
+pub fn defaults_with(pad_friction_scale: f64) -> Element {
     Element::new("default")
         .child(
             Element::new("default").attr("class", "static").child(
@@ -351,7 +373,7 @@ pub fn defaults() -> Element {
                         Element::new("geom")
                             .comment("elastomer fingertip pads: grippy, twist-resistant, stiff enough that a 58 g egg squeezed at the servo's 58.8 N limit sinks in by about 0.2 mm")
                             .attr("condim", "6")
-                            .attr("friction", PAD_CONTACT[0])
+                            .attr("friction", pad_friction(pad_friction_scale))
                             .attr("solref", PAD_CONTACT[1])
                             .attr("solimp", PAD_CONTACT[2])
                             .attr("priority", "1")

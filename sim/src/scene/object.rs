@@ -7,6 +7,9 @@ use crate::error::{Result, SimError};
 use crate::tactile::relief::SurfaceRelief;
 use crate::xml::{Element, num, nums};
 
+/// Largest size of an object along any axis (m): twice the table's length.
+const MAX_SIZE_M: f64 = 2.4;
+
 /// A rigid primitive object placed in the scene (tasks add their own objects).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -184,14 +187,16 @@ impl ObjectSpec {
             what: what.clone(),
             message,
         };
+        // bounded above as well: the look's decoration scales with the size (a waffle's
+        // ridges every 11 mm), so a 4e9 m box built 2^31 geoms and never finished
         if self
             .shape
             .dims()
             .iter()
-            .any(|d| !(*d > 0.0 && d.is_finite()))
+            .any(|d| !(*d > 0.0 && *d <= MAX_SIZE_M))
         {
             return Err(bad(format!(
-                "sizes {:?} must be positive",
+                "sizes {:?} must be positive and at most {MAX_SIZE_M} m (the table is 1.2 m long)",
                 self.shape.dims()
             )));
         }
@@ -268,7 +273,9 @@ impl ObjectSpec {
         Ok(())
     }
 
-    pub(crate) fn element(&self) -> Element {
+    /// The object's body; `pad_friction` is the pads' `friction` attribute, which a
+    /// compliant object's plates share (see [`crate::scene::pad_friction`]).
+    pub(crate) fn element(&self, pad_friction: &str) -> Element {
         let plates = self.plates();
         let shape = match (&self.damage, &self.shape) {
             (Some(DamageModel::WallPlates { .. }), Shape::Cylinder { radius, height }) => {
@@ -303,8 +310,12 @@ impl ObjectSpec {
             body.push(Element::new("freejoint").attr("name", format!("{}_free", self.name)));
         }
         body.push(geom);
-        body.children
-            .extend(plates.iter().enumerate().map(|(i, p)| p.element(self, i)));
+        body.children.extend(
+            plates
+                .iter()
+                .enumerate()
+                .map(|(i, p)| p.element(self, i, pad_friction)),
+        );
         body.children.extend(self.look_elements());
         body
     }
@@ -511,7 +522,7 @@ struct PlateSpec {
 
 impl PlateSpec {
     /// The plate's body `{object}_plate{i}` with its slide joint and geom of that name.
-    fn element(&self, o: &ObjectSpec, i: usize) -> Element {
+    fn element(&self, o: &ObjectSpec, i: usize, pad_friction: &str) -> Element {
         let name = format!("{}_plate{i}", o.name);
         let mut geom = Element::new("geom")
             .attr("name", &name)
@@ -528,7 +539,7 @@ impl PlateSpec {
             geom = geom
                 .attr("condim", "3")
                 .attr("priority", "2")
-                .attr("friction", crate::scene::PAD_CONTACT[0])
+                .attr("friction", pad_friction)
                 .attr("solref", crate::scene::PAD_CONTACT[1])
                 .attr("solimp", crate::scene::PAD_CONTACT[2]);
         } else {

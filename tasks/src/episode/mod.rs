@@ -33,6 +33,7 @@ use crate::units::ArmRanges;
 pub use noise::ExecNoise;
 pub use record::RecordOptions;
 use record::Recorder;
+pub use setup::scale_strength;
 
 fn maps_f32(m: &[PadMap; 2]) -> TactileMaps {
     *m

@@ -127,7 +127,9 @@ impl Episode {
     }
 }
 
-fn scale_strength(d: &mut haptic_sim::damage::DamageModel, k: f64) {
+/// Scales a damage model's strength by `k`: the load (or deformation onset) at which
+/// it fails.
+pub fn scale_strength(d: &mut haptic_sim::damage::DamageModel, k: f64) {
     use haptic_sim::damage::DamageModel::*;
     match d {
         Brittle { strength_n, .. } => *strength_n *= k,
