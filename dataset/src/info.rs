@@ -43,9 +43,12 @@ impl Feature {
         }
     }
 
-    /// Values per frame.
+    /// Values per frame; `usize::MAX` for a shape whose product overflows (`shape` is
+    /// read from `info.json`: `[18446744073709551615, 10, 10]` must not panic).
     pub fn numel(&self) -> usize {
-        self.shape.iter().product()
+        self.shape
+            .iter()
+            .fold(1, |n: usize, &d| n.saturating_mul(d))
     }
 
     /// Is this a camera feature (`image` or `video`)?

@@ -53,7 +53,6 @@ pub fn merge(shards: &[&Path], out: &Path) -> Result<usize, DatasetError> {
     parts.sort_by_key(|(p, _)| p.episodes.first().map_or(usize::MAX, |e| e.plan_index));
     let mut spec = parts[0].0.spec.clone();
     spec.shard = None;
-    let full = spec.full_plan();
     let mut have = vec![];
     for (p, ds) in &parts {
         let mut other = p.spec.clone();
@@ -67,6 +66,17 @@ pub fn merge(shards: &[&Path], out: &Path) -> Result<usize, DatasetError> {
         }
         have.extend(p.episodes.iter().cloned());
     }
+    // the plan's counts are the shard's word: check them against the episodes there
+    // are before building the plan (a count of 2^53 would run for days)
+    let planned = spec.episode_count();
+    if planned != Some(have.len()) {
+        return Err(DatasetError::Invalid(format!(
+            "the shards hold {} of the plan's {} episodes: give every shard 0..N once",
+            have.len(),
+            planned.map_or_else(|| "(overflowing)".to_string(), |n| n.to_string())
+        )));
+    }
+    let full = spec.full_plan();
     if have != full {
         return Err(DatasetError::Invalid(format!(
             "the shards hold {} of the plan's {} episodes, or overlap: give every shard 0..N once",

@@ -81,6 +81,22 @@ pub struct PlanFile {
     pub episodes: Vec<PlannedEpisode>,
 }
 
+/// Reads `--shard I/N`: shard `I` of `N`, numbered from 0. Errors quote the text.
+pub fn parse_shard(text: &str) -> Result<(usize, usize), DatasetError> {
+    let bad = |m: String| DatasetError::Invalid(format!("--shard `{text}`: {m}"));
+    let (i, n) = text
+        .split_once('/')
+        .ok_or_else(|| bad("expected I/N, e.g. 0/4".into()))?;
+    let i: usize = i.parse().map_err(|e| bad(format!("I: {e}")))?;
+    let n: usize = n.parse().map_err(|e| bad(format!("N: {e}")))?;
+    if n == 0 || i >= n {
+        return Err(DatasetError::Invalid(format!(
+            "--shard {i}/{n}: I must be in 0..N (shards are numbered from 0)"
+        )));
+    }
+    Ok((i, n))
+}
+
 impl GenerateSpec {
     /// The paper's dataset: jar 70 + 20, waffles 70 + 20, egg 100 + 30 (310 episodes).
     pub fn paper(seed: u64) -> Self {
@@ -135,6 +151,14 @@ impl GenerateSpec {
         plan
     }
 
+    /// Episodes of the whole plan, `None` when the count overflows (a plan file's
+    /// counts are outside input: [`crate::merge`] checks them before building the plan).
+    pub fn episode_count(&self) -> Option<usize> {
+        self.scenarios.iter().try_fold(0usize, |n, c| {
+            n.checked_add(c.success)?.checked_add(c.faulty)
+        })
+    }
+
     /// This run's episodes (the shard's slice of the plan).
     pub fn plan(&self) -> Result<Vec<PlannedEpisode>, DatasetError> {
         let full = self.full_plan();
@@ -146,8 +170,11 @@ impl GenerateSpec {
                         "--shard {i}/{n}: I must be in 0..N (shards are numbered from 0)"
                     )));
                 }
-                let t = full.len();
-                Ok(full[i * t / n..(i + 1) * t / n].to_vec())
+                // the cut points in u128: `i * t` overflows usize for a shard number
+                // near usize::MAX (`--shard 18446744073709551614/18446744073709551615`)
+                let t = full.len() as u128;
+                let cut = |k: usize| (k as u128 * t / n as u128) as usize;
+                Ok(full[cut(i)..cut(i + 1)].to_vec())
             }
         }
     }

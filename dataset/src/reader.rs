@@ -58,7 +58,8 @@ impl EpisodeFrames {
     /// A numeric column as f32 rows of `width` values.
     pub fn rows_f32(&self, key: &str, width: usize) -> Result<Vec<Vec<f32>>, DatasetError> {
         let v = self.numbers(key)?;
-        if width == 0 || v.len() != self.len() * width {
+        // `width` may come from info.json: `len × width` must not overflow
+        if width == 0 || self.len().checked_mul(width) != Some(v.len()) {
             return Err(DatasetError::Invalid(format!(
                 "`{key}`: {} values for {} frames, expected {width} per frame",
                 v.len(),

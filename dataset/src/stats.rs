@@ -155,7 +155,11 @@ fn nest(values: &[f64], shape: &[usize]) -> Value {
     match shape {
         [] | [_] => Value::from(values.to_vec()),
         [_, rest @ ..] => {
-            let inner: usize = rest.iter().product::<usize>().max(1);
+            // the shape may come from a file: its product must not overflow
+            let inner = rest
+                .iter()
+                .fold(1, |n: usize, &d| n.saturating_mul(d))
+                .max(1);
             Value::from(
                 values
                     .chunks(inner)

@@ -70,7 +70,28 @@ pub(crate) fn read_parquet(
     path: &Path,
     columns: Option<&[&str]>,
 ) -> Result<Vec<RecordBatch>, DatasetError> {
-    let file = File::open(path).map_err(|e| DatasetError::io(path, e))?;
+    // the parquet and arrow readers panic on some corrupt files (arrow-ipc 58.4 on an
+    // embedded arrow schema whose integer type has bit width 0, one flipped footer
+    // bit): a corrupt file is an error naming it, not a crash
+    std::panic::catch_unwind(|| read_parquet_unguarded(path, columns)).unwrap_or_else(|p| {
+        let why = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        Err(DatasetError::format(
+            path,
+            format!("corrupt parquet file: the parquet reader failed on it ({why})"),
+        ))
+    })
+}
+
+fn read_parquet_unguarded(
+    path: &Path,
+    columns: Option<&[&str]>,
+) -> Result<Vec<RecordBatch>, DatasetError> {
+    let mut file = File::open(path).map_err(|e| DatasetError::io(path, e))?;
+    super::footer::check(&mut file).map_err(|m| DatasetError::format(path, m))?;
     let parquet = |what, source| DatasetError::Parquet {
         path: path.to_path_buf(),
         what,

@@ -21,6 +21,9 @@ use haptic_common::SeededRng;
 struct Inner {
     seed: u64,
     vars: BTreeMap<String, Var>,
+    /// Values new variables may still take (`None`: no limit); see
+    /// [`ParamStore::with_budget`].
+    budget: Option<usize>,
 }
 
 /// Named trainable tensors, sorted by name. Cloning shares the same variables.
@@ -36,8 +39,18 @@ impl ParamStore {
             inner: Arc::new(Mutex::new(Inner {
                 seed,
                 vars: BTreeMap::new(),
+                budget: None,
             })),
         }
+    }
+
+    /// The same store, refusing to create variables of more than `values` scalars in
+    /// all: a model built from a checkpoint's config (outside input) may not ask for
+    /// more weights than its weights file holds, so a config edited to huge sizes is
+    /// an error instead of gigabytes of freshly drawn weights.
+    pub fn with_budget(self, values: usize) -> Self {
+        self.lock().budget = Some(values);
+        self
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -225,6 +238,20 @@ impl SimpleBackend for ParamStore {
                 );
             }
             return Ok(v.as_tensor().clone());
+        }
+        // the shape comes from a config: its product may overflow, or exceed the budget
+        let Some(n) = s.dims().iter().try_fold(1usize, |n, &d| n.checked_mul(d)) else {
+            candle_core::bail!("parameter `{name}`: shape {:?} overflows", s.dims());
+        };
+        if let Some(left) = inner.budget {
+            if n > left {
+                candle_core::bail!(
+                    "parameter `{name}` of shape {:?} ({n} values): the model's config asks \
+                     for more weights than its weights file holds",
+                    s.dims()
+                );
+            }
+            inner.budget = Some(left - n);
         }
         let mut rng = SeededRng::for_stream(inner.seed, name);
         let t = sample_init(h, &s, &mut rng, dev)?.to_dtype(dtype)?;

@@ -71,6 +71,10 @@ pub fn check_noise_scale(s: f32, key: &str) -> Result<()> {
     }
 }
 
+/// Largest value of any size in a [`ModelConfig`] (widths, counts, steps, image
+/// sides): 2^16, thousands of times the sizes trained here.
+pub const MAX_SIZE: usize = 1 << 16;
+
 /// The sampling noise scale of new models, see [`ModelConfig::noise_scale`].
 ///
 /// Chosen on validation seeds, never the reported ones (docs/decisions.md#d20):
@@ -271,6 +275,26 @@ impl ModelConfig {
         for (key, v) in positive {
             if v == 0 {
                 return Err(PolicyError::bad_config(key, "must be at least 1"));
+            }
+        }
+        // a checkpoint's config is outside input: sizes far above any model trained
+        // here are refused, so that the sums and products of sizes cannot overflow
+        // (`obs_dim + task_dim + arms · proj_dim` did, for a task_dim of 2^63 - 1)
+        let bounded = [
+            ("model.object_dim", self.object_dim),
+            ("model.tactile_arm", self.tactile_arm),
+            ("model.blocks", self.blocks),
+            ("model.image_height", self.image_height),
+            ("model.image_width", self.image_width),
+            ("model.cameras", self.cameras.len()),
+            ("model.tasks", self.tasks.len()),
+        ];
+        for (key, v) in positive.into_iter().chain(bounded) {
+            if v > MAX_SIZE {
+                return Err(PolicyError::bad_config(
+                    key,
+                    format!("{v}: at most {MAX_SIZE}"),
+                ));
             }
         }
         if !self.time_dim.is_multiple_of(2) {

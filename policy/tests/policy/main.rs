@@ -12,5 +12,6 @@ mod determinism;
 mod distill;
 mod flow_learns;
 mod flow_policy;
+mod fuzz;
 mod overfit;
 mod recipe;
