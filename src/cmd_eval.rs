@@ -155,18 +155,9 @@ fn shard_command() -> Vec<String> {
     out
 }
 
-/// Parses `I/N`.
+/// Parses `I/N` (the parser `generate --shard` uses, fuzzed in haptic-dataset).
 fn parse_shard(text: &str) -> Result<(usize, usize)> {
-    let bad = || anyhow::anyhow!("--shard {text}: expected I/N with 0 <= I < N, e.g. 0/4");
-    let (i, n) = text.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (
-        i.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if n == 0 || i >= n {
-        return Err(bad());
-    }
-    Ok((i, n))
+    Ok(haptic_dataset::plan::parse_shard(text)?)
 }
 
 /// Runs `eval merge`: the shards' trials gathered into `out/trials`, then the

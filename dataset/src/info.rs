@@ -144,6 +144,22 @@ impl Info {
         if info.fps() <= 0.0 {
             return Err(DatasetError::format(&path, "fps must be positive"));
         }
+        // the data files must lie inside the dataset: a template reaching out of it
+        // would have `resume` write, and the reader read, files elsewhere
+        let template = std::path::Path::new(&info.data_path);
+        if template.is_absolute()
+            || template
+                .components()
+                .any(|c| !matches!(c, std::path::Component::Normal(_)))
+        {
+            return Err(DatasetError::format(
+                &path,
+                format!(
+                    "data_path `{}` leads out of the dataset (it must be a relative path without `..`, like `{DATA_PATH}`)",
+                    info.data_path
+                ),
+            ));
+        }
         Ok(info)
     }
 

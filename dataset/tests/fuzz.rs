@@ -709,3 +709,24 @@ fn regression_a_parquet_footer_claiming_2_pow_31_values_does_not_allocate_them()
         Verdict::Refused
     );
 }
+
+/// Found by reading (helper report of session 26): an `info.json` whose `data_path`
+/// leads out of the dataset had the reader read, and `resume` write, files elsewhere.
+#[test]
+fn regression_a_data_path_out_of_the_dataset_is_refused() {
+    let seed = Seed::new("data-path");
+    let info: serde_json::Value = serde_json::from_slice(&seed.bytes(INFO)).unwrap();
+    for bad in [
+        "../elsewhere/file-{file_index:03d}.parquet",
+        "/tmp/file-{file_index:03d}.parquet",
+        "data/../../x-{file_index:03d}.parquet",
+    ] {
+        let mut v = info.clone();
+        v["data_path"] = bad.into();
+        std::fs::write(seed.root().join(INFO), serde_json::to_vec(&v).unwrap()).unwrap();
+        let e = Dataset::open(&seed.root()).unwrap_err().to_string();
+        assert!(e.contains("leads out of the dataset") && e.contains(bad), "{bad}: {e}");
+    }
+    std::fs::write(seed.root().join(INFO), seed.bytes(INFO)).unwrap();
+    assert!(Dataset::open(&seed.root()).is_ok());
+}
