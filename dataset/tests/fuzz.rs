@@ -725,7 +725,10 @@ fn regression_a_data_path_out_of_the_dataset_is_refused() {
         v["data_path"] = bad.into();
         std::fs::write(seed.root().join(INFO), serde_json::to_vec(&v).unwrap()).unwrap();
         let e = Dataset::open(&seed.root()).unwrap_err().to_string();
-        assert!(e.contains("leads out of the dataset") && e.contains(bad), "{bad}: {e}");
+        assert!(
+            e.contains("leads out of the dataset") && e.contains(bad),
+            "{bad}: {e}"
+        );
     }
     std::fs::write(seed.root().join(INFO), seed.bytes(INFO)).unwrap();
     assert!(Dataset::open(&seed.root()).is_ok());
