@@ -19,6 +19,7 @@ mod bench;
 mod bench_objects;
 mod bench_rerun;
 mod cmd_dataset;
+mod cmd_dataset_check;
 mod cmd_eval;
 mod cmd_gallery;
 mod cmd_object;
@@ -415,10 +416,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         } => cmd_dataset::run_merge(&shards, &out)?,
         Command::Dataset {
             action: DatasetAction::Info { dataset, json },
-        } => cmd_dataset::run_info(&dataset, json)?,
+        } => cmd_dataset_check::run_info(&dataset, json)?,
         Command::Dataset {
             action: DatasetAction::Verify { dataset, json },
-        } => cmd_dataset::run_verify(&dataset, json)?,
+        } => cmd_dataset_check::run_verify(&dataset, json)?,
         Command::Dataset {
             action:
                 DatasetAction::Bench {
