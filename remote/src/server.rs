@@ -245,12 +245,11 @@ fn infer_loop(mut model: SharedModel, queue: mpsc::Receiver<Job>) {
 /// moment to read what its client still sends.
 fn refuse_busy(mut stream: TcpStream, max: usize, lingering: &mut Vec<(TcpStream, Instant)>) {
     let body = format!("too many clients: this server serves {max} at once; try again later\n");
-    let _ = write!(
-        stream,
-        "HTTP/1.1 503 Service Unavailable\r\nRetry-After: 1\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
+    plain_http(
+        &mut stream,
+        "503 Service Unavailable\r\nRetry-After: 1",
+        &body,
     );
-    let _ = stream.shutdown(Shutdown::Write);
     if lingering.len() < MAX_LINGERING && stream.set_nonblocking(true).is_ok() {
         lingering.push((stream, Instant::now()));
     }
@@ -328,7 +327,9 @@ fn peek_head(stream: &TcpStream, timeout: Duration, shutdown: &AtomicBool) -> io
     }
 }
 
-fn plain_http(mut stream: TcpStream, status: &str, body: &str) {
+/// Writes a plain-text HTTP response (`status` may carry header lines after it) and
+/// ends the writing side.
+fn plain_http(stream: &mut TcpStream, status: &str, body: &str) {
     let _ = write!(
         stream,
         "HTTP/1.1 {status}\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
@@ -355,11 +356,11 @@ fn serve_client(st: &State, stream: TcpStream, peer: SocketAddr) {
             && l.to_ascii_lowercase().contains("websocket")
     });
     if method == "GET" && path.split('?').next() == Some("/healthz") && !upgrade {
-        return plain_http(stream, "200 OK", "ok\n");
+        return plain_http(&mut { stream }, "200 OK", "ok\n");
     }
     if !upgrade {
         return plain_http(
-            stream,
+            &mut { stream },
             "400 Bad Request",
             "this port speaks the openpi WebSocket protocol (msgpack frames); GET /healthz for health\n",
         );
