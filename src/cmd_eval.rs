@@ -65,7 +65,9 @@ pub struct EvalArgs {
     /// Physical parameters drawn per trial from its seed, the same for every policy:
     /// a TOML file of ranges (`friction = [0.8, 1.2]`) or NAME=MIN..MAX,… with NAME
     /// one of friction, mass, strength (the task objects'), torque (the gripper's
-    /// limit), kp, kv (the servos' gains; multipliers) and latency_ms (added).
+    /// limit), kp, kv (the servos' gains; multipliers), latency_ms (added), camera_mm,
+    /// camera_deg (every camera moved and turned this far, in directions drawn per
+    /// trial), fov_deg (added to the cameras' field of view) and light (a multiplier).
     #[arg(long)]
     pub perturb: Option<String>,
     /// Checkpoint policies: scale of the sampler's starting noise, x_0 ~ N(0, s²)
@@ -281,6 +283,31 @@ struct EvalCli {
     eval: EvalArgs,
 }
 
+/// The policies of `--policy` (checkpoints at `noise_scale` if given; `ws://`
+/// servers with the key in `api_key_file`, a request timing out after `timeout_ms`).
+pub fn policy_specs(
+    specs: &[String],
+    noise_scale: Option<f32>,
+    api_key_file: Option<&std::path::Path>,
+    timeout_ms: u64,
+) -> Result<Vec<PolicySpec>> {
+    let api_key = api_key_file.map(crate::cmd_serve::read_key).transpose()?;
+    specs
+        .iter()
+        .map(|s| {
+            if s.contains("ws://") || s.contains("wss://") {
+                crate::cmd_serve::remote_spec(s, api_key.as_deref(), timeout_ms)
+            } else {
+                let spec = PolicySpec::parse(s)?;
+                Ok(match noise_scale {
+                    Some(ns) => spec.with_noise_scale(ns)?,
+                    None => spec,
+                })
+            }
+        })
+        .collect()
+}
+
 /// Runs `eval`; `Ok(FAILURE)` when a gate fails.
 pub fn run(a: &EvalArgs) -> Result<ExitCode> {
     if let Some(EvalAction::Merge { shards, out }) = &a.action {
@@ -305,26 +332,12 @@ fn run_with(a: &EvalArgs, merged: Option<usize>) -> Result<ExitCode> {
         .collect::<Result<Vec<_>, _>>()?;
     crate::cmd_rerun::check_target(&a.rerun)?;
     let mut logger = crate::cmd_rerun::open_logger(&a.rerun)?;
-    let api_key = a
-        .api_key_file
-        .as_deref()
-        .map(crate::cmd_serve::read_key)
-        .transpose()?;
-    let policies = a
-        .policy
-        .iter()
-        .map(|s| {
-            if s.contains("ws://") || s.contains("wss://") {
-                crate::cmd_serve::remote_spec(s, api_key.as_deref(), a.policy_timeout_ms)
-            } else {
-                let spec = PolicySpec::parse(s)?;
-                Ok(match a.noise_scale {
-                    Some(ns) => spec.with_noise_scale(ns)?,
-                    None => spec,
-                })
-            }
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let policies = policy_specs(
+        &a.policy,
+        a.noise_scale,
+        a.api_key_file.as_deref(),
+        a.policy_timeout_ms,
+    )?;
     let mode: Mode = a.mode.parse()?;
     let jobs = a
         .jobs

@@ -26,6 +26,7 @@ mod cmd_object;
 mod cmd_reproduce;
 mod cmd_rerun;
 mod cmd_serve;
+mod cmd_sweep;
 mod cmd_train;
 mod scenario_arg;
 
@@ -124,6 +125,10 @@ enum Command {
     },
     /// Score policies in the closed loop on the paper's tasks (tables, chart, gates).
     Eval(cmd_eval::EvalArgs),
+    /// Robustness sweeps: policies scored at each point of a grid (one physical
+    /// parameter at a time) or a Latin hypercube, a chart per parameter and which
+    /// parameter moves each policy most.
+    Sweep(cmd_sweep::SweepArgs),
     /// The paper's whole pipeline: dataset, rewards, baseline, teacher, student,
     /// evaluation in sync and async modes, and our tables beside the paper's.
     Reproduce(cmd_reproduce::ReproduceArgs),
@@ -439,6 +444,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             action: PolicyAction::Curve(a),
         } => cmd_train::run_curve(&a)?,
         Command::Eval(a) => return cmd_eval::run(&a),
+        Command::Sweep(a) => cmd_sweep::run(&a)?,
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(&a)?,
         Command::View(a) => cmd_rerun::view(&a)?,
         Command::Serve(a) => cmd_serve::run(&a)?,

@@ -32,6 +32,9 @@
 //!   parameters (object friction, mass and strength, gripper torque, servo gains,
 //!   latency) from its seed, the same for every policy ([`perturb`]); the values go
 //!   into each trial's result.
+//! - **Sweeps**: [`sweep`] repeats an evaluation at each point of a grid or a Latin
+//!   hypercube of parameter values, the same trials at every point, and ranks the
+//!   parameters by how far they move each policy (`haptic-twin sweep`).
 //!
 //! The crate root holds only the modules and the re-exports of the names callers use:
 //! the report types (`summary`), what to evaluate (`config`), running an evaluation
@@ -49,6 +52,7 @@ pub mod sensor;
 pub mod spec;
 pub mod stats;
 mod summary;
+pub mod sweep;
 
 pub use config::EvalConfig;
 pub use evaluate::{run, run_journaled, run_shard, run_with_progress};

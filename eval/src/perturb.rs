@@ -37,11 +37,20 @@ pub enum Param {
     Kv,
     /// Inference latency added to the loop's (ms).
     LatencyMs,
+    /// Every camera moved this far (mm), each in a direction drawn from the trial's
+    /// seed and its name (a camera knocked on its mount).
+    CameraMm,
+    /// Every camera turned this far (deg) about an axis drawn the same way.
+    CameraDeg,
+    /// Added to every camera's vertical field of view (deg; another lens or zoom).
+    FovDeg,
+    /// Multiplier of every light's intensity (a brighter or dimmer room).
+    Light,
 }
 
 impl Param {
     /// Every parameter, in the order reports list them.
-    pub const ALL: [Param; 7] = [
+    pub const ALL: [Param; 11] = [
         Param::Friction,
         Param::Mass,
         Param::Strength,
@@ -49,6 +58,10 @@ impl Param {
         Param::Kp,
         Param::Kv,
         Param::LatencyMs,
+        Param::CameraMm,
+        Param::CameraDeg,
+        Param::FovDeg,
+        Param::Light,
     ];
 
     /// The name ranges give it.
@@ -61,7 +74,24 @@ impl Param {
             Param::Kp => "kp",
             Param::Kv => "kv",
             Param::LatencyMs => "latency_ms",
+            Param::CameraMm => "camera_mm",
+            Param::CameraDeg => "camera_deg",
+            Param::FovDeg => "fov_deg",
+            Param::Light => "light",
         }
+    }
+
+    /// The scenario's own value: 1 for a multiplier, 0 for an amount added.
+    pub fn nominal(self) -> f64 {
+        match self {
+            Param::LatencyMs | Param::CameraMm | Param::CameraDeg | Param::FovDeg => 0.0,
+            _ => 1.0,
+        }
+    }
+
+    /// The parameter called `name`.
+    pub fn from_name(name: &str) -> Result<Param> {
+        Self::parse(name)
     }
 
     fn parse(name: &str) -> Result<Param> {
@@ -92,6 +122,11 @@ impl Param {
             ),
             Param::Kp | Param::Kv => (0.1, 10.0, "a multiplier in 0.1..10"),
             Param::LatencyMs => (0.0, 2000.0, "0..2000 ms"),
+            // haptic_sim::scene::view's limits, in the units ranges are given in
+            Param::CameraMm => (0.0, 100.0, "0..100 mm"),
+            Param::CameraDeg => (0.0, 30.0, "0..30 deg"),
+            Param::FovDeg => (-30.0, 30.0, "-30..30 deg added"),
+            Param::Light => (0.05, 5.0, "a positive multiplier, 0.05..5"),
         }
     }
 
@@ -250,9 +285,10 @@ impl Perturbation {
             .collect()
     }
 
-    /// The scenario a trial runs with the `drawn` values, and the latency to add (ms).
-    /// A scaled torque limit past the servo's stall torque is refused by name.
-    pub fn apply(drawn: &Drawn, scenario: &Scenario) -> Result<(Scenario, f64)> {
+    /// The scenario trial seed `seed` runs with the `drawn` values, and the latency to
+    /// add (ms); the seed also draws the cameras' directions. A scaled torque limit
+    /// past the servo's stall torque is refused by name.
+    pub fn apply(drawn: &Drawn, scenario: &Scenario, seed: u64) -> Result<(Scenario, f64)> {
         let mut s = scenario.clone();
         let mut latency = 0.0;
         for (name, v) in drawn {
@@ -281,8 +317,14 @@ impl Perturbation {
                 Param::Kp => s.robot.servo_gain_scale[0] *= v,
                 Param::Kv => s.robot.servo_gain_scale[1] *= v,
                 Param::LatencyMs => latency += v,
+                Param::CameraMm => s.view.shift_m += v / 1000.0,
+                Param::CameraDeg => s.view.tilt_rad += v.to_radians(),
+                Param::FovDeg => s.view.fovy_deg += v,
+                Param::Light => s.view.light_scale *= v,
             }
         }
+        // the cameras' directions from the trial's seed: the same for every policy
+        s.view.seed = seed ^ 0x4341_4d45_5241_5321;
         Ok((s, latency))
     }
 
@@ -297,7 +339,7 @@ impl Perturbation {
                     .iter()
                     .map(|&(p, lo, hi)| (p.name().to_string(), if end == 0 { lo } else { hi }))
                     .collect();
-                let (p, _) = Self::apply(&drawn, s)?;
+                let (p, _) = Self::apply(&drawn, s, 0)?;
                 // the scene's own checks (a dent onset scaled past what the wall
                 // model takes, say), on the MJCF text alone: nothing is compiled
                 p.scene_spec().to_element().map_err(|e| {

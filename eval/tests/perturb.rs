@@ -124,3 +124,52 @@ fn a_range_the_scenario_cannot_take_is_refused_before_any_trial() {
     assert!(haptic_eval::run(&cfg).is_ok());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn camera_and_light_changes_move_the_pictures_not_the_physics() {
+    use haptic_eval::perturb::Perturbation as P;
+    use haptic_sim::Twin;
+    use haptic_sim::camera::CameraRig;
+    let spec = "camera_mm=5..15,camera_deg=1..3,fov_deg=-5..5,light=0.5..1.5";
+    let seen = haptic_eval::run(&config(spec, 2, 2)).unwrap();
+    let plain = haptic_eval::run(&config("", 2, 2)).unwrap();
+    for (a, b) in seen.trials.iter().zip(&plain.trials) {
+        // cameras and lights take no part in the physics: the same episode
+        assert_eq!((a.qpos_hash, a.success), (b.qpos_hash, b.success));
+        assert_eq!(a.perturbation.len(), 4);
+    }
+    // what a camera policy sees: another picture from every camera
+    let jar = haptic_tasks::scenario::Scenario::resolve("jar").unwrap();
+    let p = P::parse(spec).unwrap();
+    let render = |s: &haptic_tasks::scenario::Scenario, camera: &str| {
+        let mut twin = Twin::new(&s.scene_spec()).unwrap();
+        let mut rig = CameraRig::new(&twin, 64, 48).unwrap();
+        rig.render(&mut twin, camera).unwrap()
+    };
+    let (moved, _) = P::apply(&p.draw(11), &jar, 11).unwrap();
+    let (again, _) = P::apply(&p.draw(11), &jar, 11).unwrap();
+    for camera in ["top", "wrist_right"] {
+        let before = render(&jar, camera);
+        let after = render(&moved, camera);
+        let mask = before.diff_mask(&after, 20).unwrap();
+        let changed = mask.iter().filter(|m| **m).count() as f64 / mask.len() as f64;
+        assert!(
+            changed > 0.05,
+            "{camera}: {:.1}% of pixels changed",
+            100.0 * changed
+        );
+        assert_eq!(
+            after.rgb,
+            render(&again, camera).rgb,
+            "{camera}: the same seed, the same picture"
+        );
+    }
+    for (bad, want) in [
+        ("camera_mm=0..200", "outside what the physics accepts"),
+        ("fov_deg=-40..0", "outside what the physics accepts"),
+        ("light=0..1", "outside what the physics accepts"),
+    ] {
+        let e = P::parse(bad).unwrap_err().to_string();
+        assert!(e.contains(want), "{bad}: {e}");
+    }
+}

@@ -42,6 +42,10 @@ pub struct Scenario {
     /// Camera rendering quality (`[render]`; all costs off by default).
     #[serde(default)]
     pub render: haptic_sim::camera::RenderSpec,
+    /// Changes to the cameras and lights (`eval --perturb`'s camera and light
+    /// parameters; not read from the file): none for the rig's view.
+    #[serde(skip)]
+    pub view: haptic_sim::scene::ViewJitter,
     /// Where the file was read from.
     #[serde(skip)]
     pub path: PathBuf,
@@ -358,6 +362,7 @@ impl Scenario {
         }
         spec.render = self.render;
         spec.pad_friction_scale = self.robot.pad_friction_scale;
+        spec.view = self.view;
         spec
     }
 }

@@ -1,5 +1,5 @@
 //! `haptic-viz`: pictures of every stage. Bar charts of reports ([`chart`]), learning
-//! curves ([`curve`]), force–deflection curves of squeezes ([`force_curve`]), tactile maps as pictures ([`tactile_view`]) and Rerun
+//! curves ([`curve`]), force–deflection curves of squeezes ([`force_curve`]), success against a swept parameter ([`sweep_chart`]), tactile maps as pictures ([`tactile_view`]) and Rerun
 //! recordings of episodes and dataset replays (`rerun_log`, cargo feature `rerun`).
 //!
 //! The pictures are drawn with `plotters` into an RGB buffer ([`canvas`]) and saved
@@ -16,6 +16,7 @@ pub mod error;
 pub mod force_curve;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
+pub mod sweep_chart;
 pub mod tactile_view;
 pub mod text;
 

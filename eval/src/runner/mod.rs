@@ -95,7 +95,8 @@ pub fn run_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
         return run_plain(plan);
     }
     let drawn = plan.loop_cfg.perturb.draw(plan.seed);
-    let (scenario, extra_ms) = crate::perturb::Perturbation::apply(&drawn, plan.scenario)?;
+    let (scenario, extra_ms) =
+        crate::perturb::Perturbation::apply(&drawn, plan.scenario, plan.seed)?;
     let mut loop_cfg = plan.loop_cfg.clone();
     loop_cfg.latency_ms += extra_ms;
     let mut run = run_plain(&TrialPlan {

@@ -19,7 +19,7 @@
 //! `robot` import only spec modules (`camera::spec`, `damage::model`,
 //! `tactile::layout`, `tactile::relief`; besides `servo`, `xml`, `error`), never `twin`
 //! or what imports it. Files: `object` ([`ObjectSpec`]), `fixture` ([`FixtureSpec`]),
-//! the rest of the scene here.
+//! `view` ([`ViewJitter`]), the rest of the scene here.
 
 use std::path::{Path, PathBuf};
 
@@ -31,9 +31,11 @@ use crate::xml::{Element, num, nums};
 
 mod fixture;
 mod object;
+mod view;
 
 pub use fixture::{CARTON_TAB_INSET, FixtureSpec, LID_STOP};
 pub use object::{Look, ObjectSpec, ReferenceCurve, Shape};
+pub use view::ViewJitter;
 
 /// Physics timestep (s): 600 Hz.
 pub const TIMESTEP: f64 = 1.0 / 600.0;
@@ -80,6 +82,9 @@ pub struct SceneSpec {
     /// which share it): 1 for the elastomer's own; a robustness sweep's slicker or
     /// grippier grasp.
     pub pad_friction_scale: f64,
+    /// Changes to the cameras and lights (a robustness sweep's knocked camera or
+    /// dimmer room); none for the rig's view. No part of the physics.
+    pub view: ViewJitter,
 }
 
 /// The pads' `friction` attribute at `scale` times the elastomer's sliding friction.
@@ -117,6 +122,7 @@ impl SceneSpec {
             gravity: [0.0, 0.0, -9.81],
             tactile: true,
             pad_friction_scale: 1.0,
+            view: ViewJitter::none(),
         }
     }
 
@@ -304,6 +310,7 @@ impl SceneSpec {
         if !sensors.children.is_empty() {
             root.push(sensors);
         }
+        self.view.apply(&mut root)?;
         Ok(root)
     }
 }
