@@ -8,10 +8,14 @@
 # and pyarrow 23 rule out; the two modules we use (msgpack_numpy, websocket_client_policy)
 # only call numpy's long-stable ndarray/dtype API, so it goes in without its declared
 # dependencies, which are listed here instead (dm-tree is only for its action-chunk broker).
+# `gymnasium` and `pytest` run the Python package's tests (gym/tests/gym.rs loads the
+# extension cargo builds; gymnasium 1.2 is inside LeRobot 0.4.4's >=1.1.1,<2), and
+# `maturin` builds the package for scripts/setup-gym and wheels (with `patchelf`, which
+# it needs to bundle libmujoco into a wheel).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$root/.venv"
-want="mujoco==3.17.0 pyarrow==23.0.1 pandas==2.3.3 rerun-sdk==0.36.3 msgpack==1.2.4 websockets==17.4"
+want="mujoco==3.17.0 pyarrow==23.0.1 pandas==2.3.3 rerun-sdk==0.36.3 msgpack==1.2.4 websockets==17.4 gymnasium==1.2.3 pytest==8.4.2 maturin==1.16.0 patchelf==0.17.2.4"
 nodeps="openpi-client==0.1.2"
 stamp="$venv/.haptic-twin-$(echo "$want $nodeps" | tr ' =' '_-')"
 [ -f "$stamp" ] && exit 0

@@ -69,6 +69,18 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "haptic-viz",
             ][..],
         ),
+        (
+            "haptic-twin-py",
+            &[
+                "haptic-common",
+                "haptic-sim",
+                "haptic-tasks",
+                "haptic-dataset",
+                "haptic-reward",
+                "haptic-policy",
+                "haptic-eval",
+            ][..],
+        ),
     ])
 }
 

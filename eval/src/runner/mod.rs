@@ -36,13 +36,15 @@
 //! This module holds the loop's limits and a trial's plan; its parts are the loop's
 //! settings (`config`: [`Mode`], [`LoopConfig`]), what a trial gives back (`result`:
 //! [`TrialResult`], [`FailureKind`], …), the chunk queue of the sync and async loops
-//! with real-time chunking and the observations sent to the policy (`queue`), and the
-//! trial loops of the expert and of a policy (`trial`). They drive an episode of
-//! `haptic-tasks` and touch the twin through it.
+//! with real-time chunking and the observations sent to the policy (`queue`), one
+//! tick of a policy's loop (`step`: [`ClosedLoop`], shared with the Python
+//! environment), and the trial loops of the expert and of a policy (`trial`). They
+//! drive an episode of `haptic-tasks` and touch the twin through it.
 
 mod config;
 mod queue;
 mod result;
+mod step;
 mod trial;
 
 use crate::error::Result;
@@ -50,8 +52,8 @@ use crate::spec::Driver;
 use haptic_tasks::scenario::Scenario;
 
 pub use config::{LoopConfig, Mode};
-pub use result::{FailureKind, RoundTrip, TrialResult, TrialRun, TrialTiming};
-pub use trial::action_targets;
+pub use result::{FailureKind, RoundTrip, TrialResult, TrialRun, TrialTiming, classify};
+pub use step::{ClosedLoop, Tick, action_targets, servo_targets, task_damaged};
 use trial::{run_expert_trial, run_policy_trial};
 
 /// Share of a joint's span an action may fall outside its range and still be

@@ -9,11 +9,11 @@ use std::time::Instant;
 
 use haptic_policy::observation::BIMANUAL_DOF;
 use haptic_sim::camera::CameraRig;
-use haptic_tasks::episode::Episode;
 
 use super::TrialPlan;
 use super::config::Mode;
 use super::result::TrialTiming;
+use super::step::ClosedLoop;
 use crate::error::{EvalError, Result};
 
 /// A chunk in flight (async) or being waited for (sync).
@@ -27,7 +27,8 @@ pub(super) struct Pending {
 
 /// Per-trial state of the closed loop.
 pub(super) struct Loop<'a> {
-    pub(super) ep: Episode,
+    /// The episode, stepped one tick at a time.
+    pub(super) cl: ClosedLoop,
     pub(super) policy: Box<dyn haptic_policy::Policy>,
     pub(super) inputs: haptic_policy::InputSpec,
     pub(super) rig: Option<CameraRig>,
@@ -43,7 +44,6 @@ pub(super) struct Loop<'a> {
     /// Targets held when the queue is empty (LeRobot units).
     pub(super) last: [f32; BIMANUAL_DOF],
     pub(super) chunks: usize,
-    pub(super) clamped: usize,
     pub(super) timing: TrialTiming,
     /// Wall-clock time of each `Policy::act` (ms).
     pub(super) round_trips: Vec<f64>,
@@ -60,6 +60,7 @@ impl Loop<'_> {
     ) -> Result<Option<String>> {
         let t0 = Instant::now();
         let obs = self
+            .cl
             .ep
             .observation(self.inputs, self.plan.task_index, self.rig.as_mut())?;
         let t_act = Instant::now();

@@ -151,8 +151,10 @@ pub struct TrialRun {
     pub rtc_unsupported: bool,
 }
 
-/// The failure kind and the reason to report for an outcome.
-pub(super) fn classify(o: &Outcome, moved: bool, timed_out: bool) -> (Option<FailureKind>, String) {
+/// The failure kind and the reason to report for an outcome: `moved` when the task
+/// object ended more than [`super::MOVED_M`] from where it was placed, `timed_out`
+/// when the trial ran to the time limit.
+pub fn classify(o: &Outcome, moved: bool, timed_out: bool) -> (Option<FailureKind>, String) {
     if o.success {
         return (None, o.reason.clone());
     }

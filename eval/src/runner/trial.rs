@@ -1,24 +1,22 @@
 //! The trial loops: the scripted expert's episode, and a policy's closed loop (chunks
-//! requested and executed, actions checked and clamped into servo targets, the trial
-//! ended at success, at an unrecoverable failure or at the time limit), each scored
+//! requested and executed one tick at a time through [`ClosedLoop`], the trial ended
+//! at success, at an unrecoverable failure or at the time limit), each scored
 //! and given the reward stage's input. Touches the twin through the episode.
 
 use std::collections::VecDeque;
 use std::time::Instant;
 
-use haptic_policy::observation::{ARM_DOF, BIMANUAL_DOF, JOINT_NAMES};
-use haptic_reward::{EpisodeInput, GRIPPER_LEAD, gripper_closing};
+use haptic_policy::observation::BIMANUAL_DOF;
+use haptic_reward::EpisodeInput;
 use haptic_sim::Side;
 use haptic_sim::camera::CameraRig;
-use haptic_sim::damage::Integrity;
 use haptic_tasks::episode::{Episode, RecordOptions};
 use haptic_tasks::expert::{Fault, run_expert_recorded};
-use haptic_tasks::grasp::{CONTACT_N, GraspWatch};
-use haptic_tasks::units::ArmRanges;
 
 use super::queue::Loop;
 use super::result::{FailureKind, RoundTrip, TrialResult, TrialRun, TrialTiming, classify};
-use super::{CAMERA_SIZE, MOVED_M, RANGE_TOLERANCE, SETTLE_TICKS, TrialPlan};
+use super::step::{ClosedLoop, Tick};
+use super::{CAMERA_SIZE, MOVED_M, TrialPlan};
 use crate::error::{EvalError, Result};
 use crate::spec::PolicyMaker;
 
@@ -72,41 +70,6 @@ pub(super) fn run_expert_trial(plan: &TrialPlan<'_>) -> Result<TrialRun> {
     })
 }
 
-/// Checks and clamps one action (LeRobot units) into servo targets; counts clamps.
-/// A non-finite value or one far out of range is an `invalid action: …` message.
-pub fn action_targets(
-    ranges: &ArmRanges,
-    action: &[f32; BIMANUAL_DOF],
-    clamped: &mut usize,
-) -> std::result::Result<([f64; 6], [f64; 6]), String> {
-    let (l, r) = haptic_tasks::units::from_lerobot(ranges, action).map_err(|e| e.to_string())?;
-    let mut out = [l, r];
-    for arm in 0..2 {
-        for j in 0..ARM_DOF {
-            let [lo, hi] = ranges[arm][j];
-            let v = out[arm][j];
-            let slack = RANGE_TOLERANCE * (hi - lo);
-            if v < lo - slack || v > hi + slack {
-                let k = arm * ARM_DOF + j;
-                let unit = |x: f64| haptic_tasks::units::servo_to_lerobot(j, [lo, hi], x);
-                return Err(format!(
-                    "invalid action: {} = {} is outside its range [{:.1}, {:.1}] by more than {}% of its span",
-                    JOINT_NAMES[k],
-                    action[k],
-                    unit(lo),
-                    unit(hi),
-                    RANGE_TOLERANCE * 100.0
-                ));
-            }
-            if v < lo || v > hi {
-                *clamped += 1;
-                out[arm][j] = v.clamp(lo, hi);
-            }
-        }
-    }
-    Ok((out[0], out[1]))
-}
-
 pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Result<TrialRun> {
     let t0 = Instant::now();
     let mut policy = maker.make(plan.seed)?;
@@ -143,7 +106,7 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
     let setup_s = t0.elapsed().as_secs_f64();
     let rtc = plan.loop_cfg.rtc && policy.continues_prefix();
     let mut lp = Loop {
-        ep,
+        cl: ClosedLoop::new(ep),
         policy,
         inputs,
         rig,
@@ -155,7 +118,6 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         rtc,
         last,
         chunks: 0,
-        clamped: 0,
         timing: TrialTiming {
             physics_s: setup_s,
             inference_s: 0.0,
@@ -163,16 +125,12 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         round_trips: vec![],
     };
     let latency = plan.loop_cfg.latency_ticks(plan.scenario.control_hz);
-    let mut watch = GraspWatch::default();
-    let mut tactile = vec![];
-    let mut closing = vec![];
     let mut invalid: Option<String> = None;
     let mut unstable: Option<String> = None;
     let mut policy_error: Option<String> = None;
-    let mut settled = 0;
     let mut tick = 0;
     let mut outcome = None;
-    while !lp.ep.timed_out() {
+    while !lp.cl.ep.timed_out() {
         if lp.wants_chunk()
             && let Some(msg) = lp.request(tick, latency, maker.remote)?
         {
@@ -184,56 +142,39 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         }
         let t1 = Instant::now();
         let action = lp.queue.pop_front().unwrap_or(lp.last);
-        let (left, right) = match action_targets(&lp.ep.ranges, &action, &mut lp.clamped) {
-            Ok(t) => t,
-            Err(msg) => {
-                invalid = Some(msg);
-                break;
-            }
-        };
-        let applied = haptic_tasks::units::to_lerobot(&lp.ep.ranges, left, right);
-        lp.last = applied;
-        let state = lp.ep.joint_state()?;
-        tactile.push(lp.ep.tactile_maps().0);
-        let g = BIMANUAL_DOF - 1;
-        closing.push(gripper_closing(state[g], applied[g], GRIPPER_LEAD));
-        if let Err(e) = lp.ep.tick(Some(left), right) {
-            unstable = Some(format!("unstable: {e}"));
-            break;
+        let step = lp.cl.step(&action)?;
+        if let Some(applied) = lp.cl.applied {
+            lp.last = applied;
         }
-        tick += 1;
-        watch.follow(&mut lp.ep, applied[g])?;
-        let damaged = task_damaged(&lp.ep);
-        if damaged || watch.slip || watch.drop {
-            outcome = Some(lp.ep.judge(watch.drop, watch.slip)?);
-            lp.timing.physics_s += t1.elapsed().as_secs_f64();
-            break;
-        }
-        let [fa, fb] = lp.ep.pad_forces();
-        if fa.max(fb) < CONTACT_N && !lp.ep.timed_out() {
-            let o = lp.ep.judge(watch.drop, watch.slip)?;
-            settled = if o.success { settled + 1 } else { 0 };
-            if settled >= SETTLE_TICKS {
+        match step {
+            Tick::Running => tick += 1,
+            Tick::Ended(o) => {
                 outcome = Some(o);
                 lp.timing.physics_s += t1.elapsed().as_secs_f64();
                 break;
             }
-        } else {
-            settled = 0;
+            Tick::Invalid(msg) => {
+                invalid = Some(msg);
+                break;
+            }
+            Tick::Unstable(msg) => {
+                unstable = Some(msg);
+                break;
+            }
         }
         lp.timing.physics_s += t1.elapsed().as_secs_f64();
     }
     let t2 = Instant::now();
-    let timed_out = lp.ep.timed_out();
+    let timed_out = lp.cl.ep.timed_out();
     let mut outcome = match outcome {
         Some(o) => o,
-        None => lp.ep.judge(watch.drop, watch.slip)?,
+        None => lp.cl.judge()?,
     };
     if let Some(msg) = invalid.or(unstable.clone()).or(policy_error.clone()) {
         outcome.success = false;
         outcome.reason = msg;
     }
-    let end = lp.ep.object_pos(&plan.scenario.task.object)?;
+    let end = lp.cl.ep.object_pos(&plan.scenario.task.object)?;
     let moved = ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt() > MOVED_M;
     let (mut failure, reason) = classify(&outcome, moved, timed_out);
     if unstable.is_some() {
@@ -248,9 +189,11 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         max_ms: lp.round_trips.iter().copied().fold(0.0, f64::max),
         simulated_ms: plan.loop_cfg.latency_ms,
     });
+    let mut tactile = std::mem::take(&mut lp.cl.tactile);
+    let mut closing = std::mem::take(&mut lp.cl.closing);
     if tactile.is_empty() {
         // a trial that ended before its first tick still gives the reward a frame
-        tactile.push(lp.ep.tactile_maps().0);
+        tactile.push(lp.cl.ep.tactile_maps().0);
         closing.push(false);
     }
     let reward_input = EpisodeInput {
@@ -263,7 +206,7 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         damage: outcome.damage,
         injected_fault: false,
     };
-    let record = plan.keep_record.then(|| lp.ep.take_record());
+    let record = plan.keep_record.then(|| lp.cl.ep.take_record());
     lp.timing.physics_s += t2.elapsed().as_secs_f64();
     Ok(TrialRun {
         result: TrialResult {
@@ -277,7 +220,7 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
             peak_force_n: outcome.peak_force_n,
             steps: outcome.steps,
             chunks: lp.chunks,
-            clamped: lp.clamped,
+            clamped: lp.cl.clamped,
             reward: None,
             qpos_hash: outcome.qpos_hash,
             round_trip_ms,
@@ -288,12 +231,4 @@ pub(super) fn run_policy_trial(plan: &TrialPlan<'_>, maker: &PolicyMaker) -> Res
         timing: lp.timing,
         record,
     })
-}
-
-/// The task object broke or kept a deformation over its tolerance.
-fn task_damaged(ep: &Episode) -> bool {
-    let name = &ep.scenario.task.object;
-    ep.damage
-        .iter()
-        .any(|(n, d)| n == name && d.state().integrity != Integrity::Intact)
 }

@@ -83,6 +83,9 @@ pub struct Episode {
     grip_offset: f64,
     /// When the held object first slipped or left the grasp (s of twin time).
     lost_at: Option<f64>,
+    /// The servo targets each tick ran with (left 6 then right 6, servo radians),
+    /// when asked for ([`Episode::log_targets`]).
+    target_log: Option<Vec<[f64; 12]>>,
 }
 
 /// A look at the twin at the start of every control tick (tick index from 0), before

@@ -87,7 +87,7 @@ impl Episode {
             last_frame: None,
             peak_force_n: 0.0,
             ranges,
-            hash: 0xcbf2_9ce4_8422_2325,
+            hash: super::state::FNV_OFFSET,
             ticks: 0,
             trace: vec![],
             recorder: None,
@@ -98,6 +98,7 @@ impl Episode {
             exec_noise: None,
             grip_offset: 0.0,
             lost_at: None,
+            target_log: None,
         })
     }
 
@@ -118,6 +119,18 @@ impl Episode {
         if let Some(n) = &mut self.exec_noise {
             n.goal = gain.clamp(0.0, 1.0);
         }
+    }
+
+    /// Keeps the servo targets every following tick runs with (after clamping, noise
+    /// and grip offset: what the servos were sent), for [`Self::take_target_log`].
+    pub fn log_targets(&mut self) {
+        self.target_log = Some(vec![]);
+    }
+
+    /// The targets kept since [`Self::log_targets`] (left 6 then right 6, servo
+    /// radians, one row per tick; empty when not asked for).
+    pub fn take_target_log(&mut self) -> Vec<[f64; 12]> {
+        self.target_log.take().unwrap_or_default()
     }
 
     /// Sends the right gripper this much tighter (servo rad) than commanded from the

@@ -1,6 +1,7 @@
 //! What an episode reads off the twin: joint state in LeRobot units, object and lid
-//! poses, tactile maps, the observation a policy may see, pad forces and the time
-//! limit. Touches the twin only to read it and to render a policy's cameras.
+//! poses, tactile maps, the observation a policy may see, pad forces, the qpos
+//! digests and the time limit. Touches the twin only to read it and to render a
+//! policy's cameras.
 
 use haptic_dataset::record::CAMERAS;
 use haptic_policy::observation::{
@@ -155,8 +156,33 @@ impl Episode {
             .map_or(0.0, |f| 0.5 * (f.normal_force[0] + f.normal_force[1]))
     }
 
+    /// FNV-1a digest of `qpos` at the end of every tick so far (the outcome's
+    /// `qpos_hash`; FNV's offset basis before the first tick).
+    pub fn qpos_digest(&self) -> u64 {
+        self.hash
+    }
+
+    /// FNV-1a digest of the current `qpos` alone: where the world is now (at the
+    /// start, where the seed put it).
+    pub fn qpos_now_digest(&self) -> u64 {
+        fnv_qpos(FNV_OFFSET, self.twin.data().qpos())
+    }
+
     /// Time limit reached?
     pub fn timed_out(&self) -> bool {
         self.twin.time() >= self.scenario.time_limit_s
     }
+}
+
+/// FNV-1a's 64-bit offset basis, the digest of nothing.
+pub(super) const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// `hash` continued over the little-endian bytes of `qpos` (FNV-1a, 64 bits).
+pub(super) fn fnv_qpos(mut hash: u64, qpos: &[f64]) -> u64 {
+    for q in qpos {
+        for b in q.to_le_bytes() {
+            hash = (hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    hash
 }

@@ -1,10 +1,11 @@
 //! The tick loop: one control tick sets both arms' targets (with the execution noise
 //! and grip offset on the right arm's executed ones), advances the physics with the
-//! tactile pads and damage trackers, and keeps the qpos digest, the damage trace and
-//! the integrity events. Touches the twin.
+//! tactile pads and damage trackers, and keeps the qpos digest, the damage trace,
+//! the integrity events and (when asked) the targets sent. Touches the twin.
 
 use haptic_sim::Side;
 
+use super::state::fnv_qpos;
 use super::{Episode, maps_f32};
 use crate::error::Result;
 use crate::units::to_lerobot;
@@ -30,6 +31,13 @@ impl Episode {
             }
             executed[5] -= self.grip_offset;
             self.twin.set_targets(Side::Right, executed)?;
+        }
+        if let Some(log) = &mut self.target_log {
+            let (l, r) = (
+                self.twin.targets(Side::Left)?,
+                self.twin.targets(Side::Right)?,
+            );
+            log.push(std::array::from_fn(|k| if k < 6 { l[k] } else { r[k - 6] }));
         }
         if self.recorder.is_some() {
             let action = to_lerobot(&self.ranges, self.twin.targets(Side::Left)?, commanded);
@@ -61,11 +69,7 @@ impl Episode {
             self.timing.damage_s += t1.elapsed().as_secs_f64();
         }
         self.twin.check_stable()?;
-        for q in self.twin.data().qpos() {
-            for b in q.to_le_bytes() {
-                self.hash = (self.hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-            }
-        }
+        self.hash = fnv_qpos(self.hash, self.twin.data().qpos());
         let name = self.scenario.task.object.clone();
         let state = self
             .damage

@@ -99,8 +99,39 @@ pub fn run_expert_perturbed(
     hook: Option<TickHook>,
     noise: ExecNoiseSpec,
 ) -> Result<(Outcome, EpisodeRecord)> {
+    let (outcome, record, _) = run_plan(scenario, seed, fault, record, hook, noise, false)?;
+    Ok((outcome, record))
+}
+
+/// [`run_expert`] with the servo targets each tick ran with (left 6 then right 6,
+/// servo radians, one row per tick): replayed through a policy's loop they drive the
+/// same episode (`haptic_eval::runner::ClosedLoop::step_servo`).
+pub fn run_expert_targets(
+    scenario: &Scenario,
+    seed: u64,
+    fault: Fault,
+) -> Result<(Outcome, Vec<[f64; 12]>)> {
+    let (outcome, _, targets) =
+        run_plan(scenario, seed, fault, None, None, ExecNoiseSpec::OFF, true)?;
+    Ok((outcome, targets))
+}
+
+/// The expert's plan (see the module documentation), logging the targets sent when
+/// `log` is set.
+fn run_plan(
+    scenario: &Scenario,
+    seed: u64,
+    fault: Fault,
+    record: Option<RecordOptions>,
+    hook: Option<TickHook>,
+    noise: ExecNoiseSpec,
+    log: bool,
+) -> Result<(Outcome, EpisodeRecord, Vec<[f64; 12]>)> {
     let fault = fault.for_seed(seed);
     let mut ep = Episode::new(scenario, seed)?;
+    if log {
+        ep.log_targets();
+    }
     let noisy = noise.sigma_deg > 0.0;
     if noisy {
         ep.set_exec_noise(ExecNoise::new(
@@ -263,5 +294,6 @@ pub fn run_expert_perturbed(
         run.tick()?;
     }
     let outcome = run.ep.judge(run.watch.drop, run.watch.slip)?;
-    Ok((outcome, run.ep.take_record()))
+    let targets = run.ep.take_target_log();
+    Ok((outcome, run.ep.take_record(), targets))
 }

@@ -1,0 +1,38 @@
+"""gym_haptic_twin: the haptic twin's tasks as gymnasium environments.
+
+    import gymnasium as gym
+    import gym_haptic_twin  # registers the ids below
+    env = gym.make("gym_haptic_twin/Jar-v0")
+
+Ids: `gym_haptic_twin/Jar-v0`, `Waffles-v0`, `Egg-v0` (the shipped scenarios) and
+`Scenario-v0` (any scenario file: `gym.make(..., scenario="my/task.toml")`). Each
+is wrapped in a `TimeLimit` at its scenario's time limit. This module only
+registers; the environment is `gym_haptic_twin.env.HapticTwinEnv`, the LeRobot
+plugin `gym_haptic_twin.lerobot` (imported only when LeRobot is there).
+"""
+
+import gymnasium as gym
+
+from .env import HapticTwinEnv, make_env
+
+__all__ = ["HapticTwinEnv", "make_env", "TASKS", "register"]
+
+#: task id -> the shipped scenario it runs
+TASKS = {"Jar-v0": "jar", "Waffles-v0": "waffles", "Egg-v0": "egg", "Scenario-v0": "jar"}
+
+
+def register() -> None:
+    """Registers the ids (again harmlessly: an id already there is kept)."""
+    for task, scenario in TASKS.items():
+        env_id = f"gym_haptic_twin/{task}"
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="gym_haptic_twin.env:make_env",
+            kwargs={"scenario": scenario},
+            disable_env_checker=False,
+        )
+
+
+register()

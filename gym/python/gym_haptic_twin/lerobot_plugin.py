@@ -1,0 +1,84 @@
+"""LeRobot env plugin: `--env.type=haptic_twin` for `lerobot-eval` and `lerobot-train`.
+
+    lerobot-eval --env.discover_packages_path=gym_haptic_twin --env.type=haptic_twin \\
+        --env.task=Jar-v0 --policy.path=outputs/train/act/checkpoints/last/pretrained_model
+
+LeRobot imports this module (every submodule of the package given to
+`--env.discover_packages_path`); it registers `HapticTwinEnvConfig` under the name
+`haptic_twin`, whose `package_name` is `gym_haptic_twin` and `gym_id`
+`gym_haptic_twin/<task>`. The env's keys map to LeRobot's features:
+
+  agent_pos          -> observation.state               (STATE, 12)
+  environment_state  -> observation.environment_state   (ENV, 15)
+  pixels/<camera>    -> observation.images.<camera>     (VISUAL, H x W x 3), with
+                        obs_type="pixels_agent_pos"
+  tactile            -> observation.tactile             (2 x 10 x 10; LeRobot <= 0.5
+                        drops keys it does not know, from 0.6 it passes them on)
+
+Only this module imports LeRobot; the rest of the package works without it.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+
+import gym_haptic_twin  # noqa: F401  (registers the gymnasium ids)
+
+CAMERAS = ("top", "wrist_left", "wrist_right")
+
+
+def _features_map() -> dict[str, str]:
+    m = {
+        "action": "action",
+        "agent_pos": "observation.state",
+        "environment_state": "observation.environment_state",
+        "tactile": "observation.tactile",
+    }
+    m.update({f"pixels/{c}": f"observation.images.{c}" for c in CAMERAS})
+    return m
+
+
+@EnvConfig.register_subclass("haptic_twin")
+@dataclass
+class HapticTwinEnvConfig(EnvConfig):
+    """The twin's tasks: `Jar-v0`, `Waffles-v0`, `Egg-v0` (or `Scenario-v0` with
+    `scenario=PATH`). `obs_type`: "agent_pos" (state, environment state, tactile) or
+    "pixels_agent_pos" (and the cameras, `observation_width` x `observation_height`)."""
+
+    task: str | None = "Jar-v0"
+    fps: int = 30
+    obs_type: str = "agent_pos"
+    observation_width: int = 128
+    observation_height: int = 96
+    render_mode: str = "rgb_array"
+    reward: str = "tactile"
+    scenario: str | None = None
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            "action": PolicyFeature(type=FeatureType.ACTION, shape=(12,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(15,)),
+        }
+    )
+    features_map: dict[str, str] = field(default_factory=_features_map)
+
+    def __post_init__(self):
+        if self.obs_type in ("pixels_agent_pos", "all"):
+            for c in CAMERAS:
+                self.features[f"pixels/{c}"] = PolicyFeature(
+                    type=FeatureType.VISUAL,
+                    shape=(self.observation_height, self.observation_width, 3),
+                )
+
+    @property
+    def gym_kwargs(self) -> dict:
+        kw = {
+            "obs_type": self.obs_type,
+            "image_size": (self.observation_width, self.observation_height),
+            "render_mode": self.render_mode,
+            "reward": self.reward,
+        }
+        if self.scenario is not None:
+            kw["scenario"] = self.scenario
+        return kw
