@@ -1,6 +1,6 @@
 //! Small building blocks shared by the encoders and the velocity network.
 
-use candle_core::{D, Module, Result, Tensor};
+use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, Linear, VarBuilder};
 
 /// A linear layer whose weight and bias start at zero (adaLN-Zero style: a residual
@@ -9,15 +9,6 @@ pub fn linear_zero(in_dim: usize, out_dim: usize, vb: VarBuilder) -> Result<Line
     let w = vb.get_with_hints((out_dim, in_dim), "weight", Init::Const(0.0))?;
     let b = vb.get_with_hints(out_dim, "bias", Init::Const(0.0))?;
     Ok(Linear::new(w, Some(b)))
-}
-
-/// Layer normalisation over the last dimension without learned scale or shift,
-/// written with differentiable primitives (candle's fused kernel has no backward).
-pub fn layer_norm(xs: &Tensor, eps: f64) -> Result<Tensor> {
-    let mean = xs.mean_keepdim(D::Minus1)?;
-    let xc = xs.broadcast_sub(&mean)?;
-    let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
-    xc.broadcast_div(&(var + eps)?.sqrt()?)
 }
 
 /// Two linear layers with a SiLU between: `in → hidden → out`.

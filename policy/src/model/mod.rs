@@ -1,6 +1,7 @@
 //! The flow-matching action expert: encoders, state projection, velocity network.
 
 pub mod flow_model;
+pub mod kernels;
 pub mod layers;
 pub mod obs_encoder;
 pub mod state_proj;

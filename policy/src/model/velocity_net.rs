@@ -8,10 +8,11 @@
 //! over the horizon, and the context and flow time condition every token through
 //! adaLN-Zero (DiT's per-block shift, scale and gate).
 
-use candle_core::{D, Module, Result, Tensor};
+use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, Linear, VarBuilder};
 
-use super::layers::{layer_norm, linear_zero};
+use super::kernels;
+use super::layers::linear_zero;
 use crate::config::ModelConfig;
 
 const LN_EPS: f64 = 1e-5;
@@ -81,17 +82,18 @@ pub struct PreparedContext {
 }
 
 /// `l` over the tokens of `x` `[B, K, in]` as one `[B·K, in]` matrix product (candle
-/// would otherwise broadcast the weight to `B` small batched products).
+/// would otherwise broadcast the weight to `B` small batched products), in one op
+/// ([`kernels::linear`]).
 fn per_token(l: &Linear, x: &Tensor) -> Result<Tensor> {
-    let (b, k, d) = x.dims3()?;
-    let y = l.forward(&x.reshape((b * k, d))?)?;
-    let o = y.dim(1)?;
-    y.reshape((b, k, o))
-}
-
-/// `x · (1 + scale) + shift` with `[B, 1, H]` modulation over `[B, K, H]` tokens.
-fn modulate(x: &Tensor, shift: &Tensor, scale: &Tensor) -> Result<Tensor> {
-    x.broadcast_mul(&(scale + 1.0)?)?.broadcast_add(shift)
+    match l.bias() {
+        Some(bias) => kernels::linear(x, l.weight(), bias),
+        None => {
+            let (b, k, d) = x.dims3()?;
+            let y = x.reshape((b * k, d))?.matmul(&l.weight().t()?)?;
+            let o = y.dim(1)?;
+            y.reshape((b, k, o))
+        }
+    }
 }
 
 impl VelocityNet {
@@ -163,22 +165,8 @@ impl VelocityNet {
 
     /// Multi-head self-attention over the `K` tokens of `y` `[B, K, H]`.
     fn attention(&self, block: &Block, y: &Tensor) -> Result<Tensor> {
-        let (b, k, h) = y.dims3()?;
-        let nh = self.heads;
-        let dh = h / nh;
         let qkv = per_token(&block.qkv, y)?;
-        let split = |i: usize| -> Result<Tensor> {
-            qkv.narrow(2, i * h, h)?
-                .reshape((b, k, nh, dh))?
-                .transpose(1, 2)?
-                .contiguous()
-        };
-        let (q, kk, v) = (split(0)?, split(1)?, split(2)?);
-        let att = (q.matmul(&kk.t()?.contiguous()?)? / (dh as f64).sqrt())?;
-        // candle's fused softmax has no backward; this one is built of primitives
-        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-        let out = att.matmul(&v)?.transpose(1, 2)?.reshape((b, k, h))?;
-        per_token(&block.proj, &out)
+        per_token(&block.proj, &kernels::attention(&qkv, self.heads)?)
     }
 
     /// Velocity `[B, K·A]` at `x_t` `[B, K·A]` for time embeddings `temb`
@@ -188,26 +176,25 @@ impl VelocityNet {
         let (k, a, hd) = (self.chunk_len, self.action_dim, self.hidden);
         let tokens = x_t.reshape((b, k, a))?;
         let t_h = self.time_in.forward(temb)?.unsqueeze(1)?;
-        let mut h = self
-            .input
-            .forward(&tokens.reshape((b * k, a))?)?
-            .reshape((b, k, hd))?
-            .broadcast_add(&self.pos)?
-            .broadcast_add(&(&ctx.h_ctx + t_h)?)?;
+        let h = per_token(&self.input, &tokens)?;
+        let h = kernels::add_broadcast(&h, &self.pos)?;
+        let mut h = kernels::add_broadcast(&h, &(&ctx.h_ctx + t_h)?)?;
+        debug_assert_eq!(h.dims(), [b, k, hd]);
         for (block, film_c) in self.blocks.iter().zip(&ctx.film) {
             let film = (film_c + block.film_time.forward(temb)?.unsqueeze(1)?)?;
             let m = |i: usize| film.narrow(2, i * hd, hd);
-            let y = modulate(&layer_norm(&h, LN_EPS)?, &m(0)?, &m(1)?)?;
-            h = (&h + self.attention(block, &y)?.broadcast_mul(&m(2)?)?)?;
-            let y = modulate(&layer_norm(&h, LN_EPS)?, &m(3)?, &m(4)?)?;
-            let y = per_token(&block.fc2, &per_token(&block.fc1, &y)?.silu()?)?;
-            h = (&h + y.broadcast_mul(&m(5)?)?)?;
+            let y = kernels::layer_norm_modulate(&h, &m(0)?, &m(1)?, LN_EPS)?;
+            h = kernels::gated_residual(&h, &self.attention(block, &y)?, &m(2)?)?;
+            let y = kernels::layer_norm_modulate(&h, &m(3)?, &m(4)?, LN_EPS)?;
+            let y = per_token(&block.fc2, &kernels::silu(&per_token(&block.fc1, &y)?)?)?;
+            h = kernels::gated_residual(&h, &y, &m(5)?)?;
         }
         let film = (&ctx.final_film + self.final_time.forward(temb)?.unsqueeze(1)?)?;
-        let y = modulate(
-            &layer_norm(&h, LN_EPS)?,
+        let y = kernels::layer_norm_modulate(
+            &h,
             &film.narrow(2, 0, hd)?,
             &film.narrow(2, hd, hd)?,
+            LN_EPS,
         )?;
         per_token(&self.output, &y)?.reshape((b, k * a))
     }

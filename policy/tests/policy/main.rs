@@ -13,5 +13,6 @@ mod distill;
 mod flow_learns;
 mod flow_policy;
 mod fuzz;
+mod kernels;
 mod overfit;
 mod recipe;

@@ -1,0 +1,171 @@
+//! Fused CPU kernels of the velocity network, each a candle custom op with a
+//! hand-written backward pass: layer norm with adaLN modulation, softmax attention
+//! over the chunk's tokens, linear layers over the tokens, gated residuals, broadcast
+//! adds (positions, contexts) and SiLU.
+//!
+//! Why: candle differentiates these as compositions of small ops. At batch 64 the
+//! backward pass spent a quarter of its time summing gradients over the broadcast
+//! dimensions of biases, modulations and gates (candle's sum over a dimension other
+//! than the last takes two integer divisions per element), and much of the rest
+//! allocating, zeroing and adding the gradients of the compositions' intermediate
+//! tensors (docs/experiments/29-training-step-profile.md). Each kernel here is one
+//! node of the graph: one pass forward, one pass backward.
+//!
+//! Every kernel runs on `f32` CPU tensors; on another device or dtype the public
+//! functions fall back to the same maths built of candle's ops ([`composed`]), which
+//! the tests also use as the reference. Work is split over the batch (rayon), and no
+//! value's sum depends on the split, so results are the same bits for any number of
+//! threads.
+
+mod attention;
+mod broadcast;
+pub mod composed;
+mod layer_norm;
+mod linear;
+mod silu;
+
+use candle_core::{CpuStorage, DType, Device, Layout, Storage, StorageRef, Tensor};
+
+pub use attention::attention;
+pub use broadcast::{add_broadcast, gated_residual};
+pub use layer_norm::layer_norm_modulate;
+pub use linear::linear;
+pub use silu::silu;
+
+/// Whether the fused kernels can run on `t` (an `f32` tensor on the CPU).
+fn fused(t: &Tensor) -> bool {
+    t.device().is_cpu() && t.dtype() == DType::F32
+}
+
+/// The `f32` values of a contiguous CPU storage under `layout`.
+fn values<'a>(storage: &'a CpuStorage, layout: &Layout) -> candle_core::Result<&'a [f32]> {
+    let data = storage.as_slice::<f32>()?;
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg("fused kernel: non-contiguous input".into()))?;
+    data.get(start..end)
+        .ok_or_else(|| candle_core::Error::Msg("fused kernel: layout past its storage".into()))
+}
+
+/// A read view of a CPU tensor's values (for the backward passes, which see tensors).
+struct View<'a> {
+    guard: StorageRef<'a>,
+    layout: &'a Layout,
+}
+
+impl<'a> View<'a> {
+    /// `t` must be contiguous (call `contiguous()` first; that is free when it is).
+    fn of(t: &'a Tensor) -> candle_core::Result<Self> {
+        let (guard, layout) = t.storage_and_layout();
+        Ok(Self { guard, layout })
+    }
+
+    fn values(&self) -> candle_core::Result<&[f32]> {
+        values(self.cpu()?, self.layout)
+    }
+
+    fn cpu(&self) -> candle_core::Result<&CpuStorage> {
+        match &*self.guard {
+            Storage::Cpu(s) => Ok(s),
+            _ => candle_core::bail!("fused kernel: the backward pass runs on the CPU only"),
+        }
+    }
+}
+
+/// A CPU tensor of `shape` holding `data`.
+fn tensor(data: Vec<f32>, shape: &[usize]) -> candle_core::Result<Tensor> {
+    Tensor::from_vec(data, shape, &Device::Cpu)
+}
+
+/// The `f32` storage of a kernel's output.
+fn storage(data: Vec<f32>) -> CpuStorage {
+    CpuStorage::F32(data)
+}
+
+/// Sum of `x`'s values in eight interleaved lanes (so the compiler vectorises it);
+/// the lanes' order is fixed, so the result does not depend on threads.
+#[inline]
+fn sum(x: &[f32]) -> f32 {
+    let mut acc = [0f32; 8];
+    let chunks = x.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for v in rest {
+        s += v;
+    }
+    s
+}
+
+/// `Σ x_i y_i`, in [`sum`]'s lanes.
+#[inline]
+fn dot(x: &[f32], y: &[f32]) -> f32 {
+    let mut acc = [0f32; 8];
+    let xs = x.chunks_exact(8);
+    let ys = y.chunks_exact(8);
+    let (xr, yr) = (xs.remainder(), ys.remainder());
+    for (cx, cy) in xs.zip(ys) {
+        for ((a, u), v) in acc.iter_mut().zip(cx).zip(cy) {
+            *a += u * v;
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (u, v) in xr.iter().zip(yr) {
+        s += u * v;
+    }
+    s
+}
+
+/// `e^x` in plain f32 arithmetic that the compiler vectorises (libm's `expf` is a
+/// call per value, a third of the softmax's and SiLU's time): `x = n ln 2 + r`,
+/// `|r| ≤ ln 2 / 2`, a degree-6 Taylor polynomial of `e^r` (truncation under 2e-8
+/// relative) scaled by `2^n` through the exponent bits. Within 3e-7 relative of
+/// `expf` (2 to 4 ulp) on `[−87, 88.3]`; below and above it saturates at `e^−87` and `e^88.3` (a
+/// softmax's or a sigmoid's terms there are negligible against the others, where
+/// `expf` gives 0 and `+∞`); NaN for NaN.
+#[inline(always)]
+fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 split so that n · LN2_HI is exact for |n| < 2^9
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // adding and subtracting 1.5 · 2^23 rounds to the nearest integer
+    const ROUND: f32 = 12_582_912.0;
+    let x = if x < -87.0 { -87.0 } else { x };
+    let x = if x > 88.3 { 88.3 } else { x };
+    let n = (x * LOG2E + ROUND) - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    // 2^n for n in [−126, 127], through the exponent field
+    let scale = f32::from_bits(((n as i32 + 127).clamp(1, 254) as u32) << 23);
+    p * scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exp;
+
+    #[test]
+    fn exp_is_within_3e7_of_expf_and_saturates_outside_its_range() {
+        let mut worst = 0f32;
+        let mut x = -87.0f32;
+        while x <= 88.3 {
+            let (a, b) = (exp(x), x.exp());
+            worst = worst.max((a - b).abs() / b);
+            x += 0.0137;
+        }
+        // 2 to 4 ulp: one ulp is 6e-8 to 1.2e-7 of a value
+        assert!(worst <= 3e-7, "relative error {worst:e}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(-1000.0) > 0.0 && exp(-1000.0) <= (-87.0f32).exp() * 1.000_001);
+        assert!(exp(1000.0).is_finite() && exp(1000.0) >= (88.3f32).exp() * 0.999_999);
+        assert!(exp(f32::NAN).is_nan());
+    }
+}
