@@ -627,7 +627,7 @@ def time_training(cfg: ModelConfig, b: int, iters: int):
 
 
 def main_training():
-    for kind in ("Baseline", "Teacher"):
+    for kind in ("Baseline", "Teacher", "Student"):
         cfg = ModelConfig(kind, "State", euler_steps=ARGS.steps)
         f, bk, u = time_training(cfg, ARGS.train_batch, ARGS.iters)
         step = f + bk + u

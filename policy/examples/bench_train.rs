@@ -29,7 +29,12 @@ fn main() -> Result<()> {
             .unwrap_or(default)
     };
     let (steps, b) = (arg(1, 20), arg(2, 64));
-    for kind in [PolicyKind::Baseline, PolicyKind::Teacher] {
+    // the student has the baseline's architecture: its step (Stage 3) costs the same
+    for kind in [
+        PolicyKind::Baseline,
+        PolicyKind::Teacher,
+        PolicyKind::Student,
+    ] {
         let cfg = ModelConfig::so101(kind, ObsMode::State);
         let (model, params) = FlowModel::init(&cfg, 0)?;
         let mut opt = AdamW::new(&params, AdamWConfig::default())?;

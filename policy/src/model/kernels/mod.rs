@@ -24,6 +24,8 @@ mod layer_norm;
 mod linear;
 mod silu;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use candle_core::{CpuStorage, DType, Device, Layout, Storage, StorageRef, Tensor};
 
 pub use attention::attention;
@@ -32,9 +34,24 @@ pub use layer_norm::layer_norm_modulate;
 pub use linear::linear;
 pub use silu::silu;
 
-/// Whether the fused kernels can run on `t` (an `f32` tensor on the CPU).
+/// Whether the fused kernels run where they can (see [`set_enabled`]).
+static ENABLED: AtomicBool = AtomicBool::new(true);
+
+/// Turns the fused kernels off (every function then runs its [`composed`] maths,
+/// op for op what the velocity network was before them) or back on, for the whole
+/// process: how a benchmark or a test puts the two side by side. On by default.
+pub fn set_enabled(on: bool) {
+    ENABLED.store(on, Ordering::Relaxed);
+}
+
+/// Whether the fused kernels are on ([`set_enabled`]).
+pub fn enabled() -> bool {
+    ENABLED.load(Ordering::Relaxed)
+}
+
+/// Whether the fused kernels run on `t` (an `f32` tensor on the CPU, kernels on).
 fn fused(t: &Tensor) -> bool {
-    t.device().is_cpu() && t.dtype() == DType::F32
+    t.device().is_cpu() && t.dtype() == DType::F32 && enabled()
 }
 
 /// The `f32` values of a contiguous CPU storage under `layout`.
