@@ -1,7 +1,8 @@
 //! One part of a Baseline/State optimizer step at batch 64, repeated, for a sampling
 //! profiler (`perf record`): `forward` builds the loss N times, `backward` runs the
 //! backward pass N times over one loss's graph (candle keeps the graph, so the same
-//! pass repeats), `step` does whole steps as `bench_train` does. Prints the mean ms.
+//! pass repeats), `step` does whole steps as `bench_train` does. Prints the minimum
+//! and median ms (the minimum is the steadier figure on a shared machine).
 //!
 //! `RAYON_NUM_THREADS=1 perf record -o backward.data cargo run --release -p
 //! haptic-policy --example profile_step -- backward 50`
@@ -58,8 +59,9 @@ fn main() -> Result<()> {
     let fixed = loss()?;
     // warm the allocator's pages
     fixed.backward()?;
-    let t0 = Instant::now();
+    let mut ms = Vec::with_capacity(n);
     for _ in 0..n {
+        let t0 = Instant::now();
         match part.as_str() {
             "forward" => {
                 loss()?;
@@ -72,10 +74,13 @@ fn main() -> Result<()> {
                 opt.step(&grads)?;
             }
         }
+        ms.push(1e3 * t0.elapsed().as_secs_f64());
     }
+    ms.sort_by(f64::total_cmp);
     println!(
-        "{kind:?}/State {part}: {:.1} ms each ({n} times)",
-        1e3 * t0.elapsed().as_secs_f64() / n as f64
+        "{kind:?}/State {part}: {:.1} ms min, {:.1} median ({n} times)",
+        ms.first().copied().unwrap_or(0.0),
+        ms.get(n / 2).copied().unwrap_or(0.0)
     );
     Ok(())
 }

@@ -10,7 +10,7 @@ use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{View, composed, dot, exp, fused, sum, tensor};
+use super::{View, composed, dot, exp, fused, max, simd, sum, tensor};
 
 /// `softmax(q kᵀ / sqrt(d)) v` per head over the `K` tokens of `qkv` `[B, K, 3H]`
 /// (`q`, `k`, `v` side by side, `heads` heads of `d = H / heads` each) → `[B, K, H]`,
@@ -101,15 +101,22 @@ fn bmm(a: &CpuStorage, la: &Layout, b: &CpuStorage, lb: &Layout) -> Result<Vec<f
 
 /// `S ← softmax(S · scale)` row by row, `s` `[.., K]`.
 fn softmax_rows(s: &mut [f32], k: usize, scale: f32) {
-    s.par_chunks_mut(k).with_min_len(64).for_each(|row| {
-        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max) * scale;
-        for v in row.iter_mut() {
-            *v = exp(*v * scale - max);
-        }
-        let den = sum(row);
-        for v in row.iter_mut() {
-            *v /= den;
-        }
+    s.par_chunks_mut(64 * k).for_each(|rows| {
+        simd(
+            #[inline(always)]
+            || {
+                for row in rows.chunks_exact_mut(k) {
+                    let m = max(row) * scale;
+                    for v in row.iter_mut() {
+                        *v = exp(*v * scale - m);
+                    }
+                    let den = sum(row);
+                    for v in row.iter_mut() {
+                        *v /= den;
+                    }
+                }
+            },
+        )
     });
 }
 
@@ -206,14 +213,20 @@ impl CustomOp1 for Attention {
                         CpuStorage::F32(v) => v,
                         _ => candle_core::bail!("attention: the softmax is not f32"),
                     };
-                    ds.par_chunks_mut(k)
-                        .zip(pv.par_chunks(k))
-                        .with_min_len(64)
+                    ds.par_chunks_mut(64 * k)
+                        .zip(pv.par_chunks(64 * k))
                         .for_each(|(ds, p)| {
-                            let row = dot(p, ds);
-                            for (g, p) in ds.iter_mut().zip(p) {
-                                *g = p * (*g - row) * scale;
-                            }
+                            simd(
+                                #[inline(always)]
+                                || {
+                                    for (ds, p) in ds.chunks_exact_mut(k).zip(p.chunks_exact(k)) {
+                                        let row = dot(p, ds);
+                                        for (g, p) in ds.iter_mut().zip(p) {
+                                            *g = p * (*g - row) * scale;
+                                        }
+                                    }
+                                },
+                            )
                         });
                     let ds = CpuStorage::F32(ds);
                     let dq = bmm(

@@ -6,7 +6,10 @@
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{View, composed, fused, storage, sum, tensor, values};
+use super::{View, composed, fused, simd, storage, sum, tensor, values};
+
+/// Rows of `x` per parallel task.
+const ROWS: usize = 64;
 
 /// `x + y`, `y` broadcast to `x`'s shape: `y` has `x`'s rank or fewer dimensions
 /// (missing ones on the left), each of `x`'s size or 1 (as
@@ -88,6 +91,14 @@ impl Broadcast {
     /// `Σ` of `g` (`x`'s shape) over the broadcast dimensions, in `y`'s shape (`len`
     /// values), row by row in order.
     fn sum_to(&self, g: &[f32], len: usize) -> Vec<f32> {
+        simd(
+            #[inline(always)]
+            || self.sum_rows(g, len),
+        )
+    }
+
+    #[inline(always)]
+    fn sum_rows(&self, g: &[f32], len: usize) -> Vec<f32> {
         let mut out = vec![0f32; len];
         for (r, row) in g.chunks_exact(self.row).enumerate() {
             let off = self.offset(r);
@@ -121,20 +132,26 @@ impl CustomOp2 for AddBroadcast {
         let (x, y) = (values(s1, l1)?, values(s2, l2)?);
         let mut out = x.to_vec();
         if bc.row > 0 {
-            out.par_chunks_mut(bc.row)
-                .with_min_len(64)
+            out.par_chunks_mut(ROWS * bc.row)
                 .enumerate()
-                .for_each(|(r, row)| {
-                    let off = bc.offset(r);
-                    if bc.y_row {
-                        for (o, v) in row.iter_mut().zip(&y[off..off + bc.row]) {
-                            *o += v;
-                        }
-                    } else {
-                        for o in row.iter_mut() {
-                            *o += y[off];
-                        }
-                    }
+                .for_each(|(block, rows)| {
+                    simd(
+                        #[inline(always)]
+                        || {
+                            for (i, row) in rows.chunks_exact_mut(bc.row).enumerate() {
+                                let off = bc.offset(block * ROWS + i);
+                                if bc.y_row {
+                                    for (o, v) in row.iter_mut().zip(&y[off..off + bc.row]) {
+                                        *o += v;
+                                    }
+                                } else {
+                                    for o in row.iter_mut() {
+                                        *o += y[off];
+                                    }
+                                }
+                            }
+                        },
+                    )
                 });
         }
         Ok((storage(out), l1.shape().clone()))
@@ -196,11 +213,16 @@ impl CustomOp3 for GatedResidual {
                 .zip(y.par_chunks(k * w))
                 .zip(gate.par_chunks(w))
                 .for_each(|((out, y), gate)| {
-                    for (o, y) in out.chunks_exact_mut(w).zip(y.chunks_exact(w)) {
-                        for ((o, y), g) in o.iter_mut().zip(y).zip(gate) {
-                            *o += y * g;
-                        }
-                    }
+                    simd(
+                        #[inline(always)]
+                        || {
+                            for (o, y) in out.chunks_exact_mut(w).zip(y.chunks_exact(w)) {
+                                for ((o, y), g) in o.iter_mut().zip(y).zip(gate) {
+                                    *o += y * g;
+                                }
+                            }
+                        },
+                    )
                 });
         }
         Ok((storage(out), l1.shape().clone()))
@@ -228,15 +250,20 @@ impl CustomOp3 for GatedResidual {
                 .zip(gates.par_chunks(w))
                 .zip(g.par_chunks(k * w))
                 .for_each(|((((dy, dgate), y), gate), g)| {
-                    let rows = dy.chunks_exact_mut(w).zip(y.chunks_exact(w));
-                    for ((dy, y), g) in rows.zip(g.chunks_exact(w)) {
-                        for ((((dy, dg), y), gt), g) in
-                            dy.iter_mut().zip(dgate.iter_mut()).zip(y).zip(gate).zip(g)
-                        {
-                            *dy = g * gt;
-                            *dg += g * y;
-                        }
-                    }
+                    simd(
+                        #[inline(always)]
+                        || {
+                            let rows = dy.chunks_exact_mut(w).zip(y.chunks_exact(w));
+                            for ((dy, y), g) in rows.zip(g.chunks_exact(w)) {
+                                for ((((dy, dg), y), gt), g) in
+                                    dy.iter_mut().zip(dgate.iter_mut()).zip(y).zip(gate).zip(g)
+                                {
+                                    *dy = g * gt;
+                                    *dg += g * y;
+                                }
+                            }
+                        },
+                    )
                 });
         }
         Ok((

@@ -3,7 +3,7 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{View, composed, dot, fused, storage, sum, tensor, values};
+use super::{View, composed, dot, fused, simd, storage, sum, tensor, values};
 
 /// `LN(x) · (1 + scale) + shift` over the last dimension of `x` `[B, K, H]`, with
 /// per-sample `shift` and `scale` `[B, 1, H]` (DiT's adaLN), the normalisation without
@@ -25,7 +25,7 @@ struct LnModulate {
 }
 
 /// Mean and `sqrt(var + eps)` of one row.
-#[inline]
+#[inline(always)]
 fn moments(x: &[f32], eps: f32) -> (f32, f32) {
     let n = x.len() as f32;
     let mean = sum(x) / n;
@@ -85,12 +85,17 @@ impl CustomOp3 for LnModulate {
             .zip(shift.par_chunks(h))
             .zip(scale.par_chunks(h))
             .for_each(|(((out, x), shift), scale)| {
-                for (o, x) in out.chunks_exact_mut(h).zip(x.chunks_exact(h)) {
-                    let (mean, std) = moments(x, eps);
-                    for (((o, x), sh), sc) in o.iter_mut().zip(x).zip(shift).zip(scale) {
-                        *o = (x - mean) / std * (sc + 1.0) + sh;
-                    }
-                }
+                simd(
+                    #[inline(always)]
+                    || {
+                        for (o, x) in out.chunks_exact_mut(h).zip(x.chunks_exact(h)) {
+                            let (mean, std) = moments(x, eps);
+                            for (((o, x), sh), sc) in o.iter_mut().zip(x).zip(shift).zip(scale) {
+                                *o = (x - mean) / std * (sc + 1.0) + sh;
+                            }
+                        }
+                    },
+                )
             });
         Ok((storage(out), l1.shape().clone()))
     }
@@ -123,25 +128,30 @@ impl CustomOp3 for LnModulate {
                 .zip(g.par_chunks(k * h))
                 .zip(scale.par_chunks(h))
                 .for_each(|(((((dx, dshift), dscale), x), g), scale)| {
-                    let mut xhat = vec![0f32; h];
-                    let mut gx = vec![0f32; h];
-                    let rows = dx.chunks_exact_mut(h).zip(x.chunks_exact(h));
-                    for ((dx, x), g) in rows.zip(g.chunks_exact(h)) {
-                        let (mean, std) = moments(x, eps);
-                        for (xh, x) in xhat.iter_mut().zip(x) {
-                            *xh = (x - mean) / std;
-                        }
-                        for i in 0..h {
-                            dshift[i] += g[i];
-                            dscale[i] += g[i] * xhat[i];
-                            gx[i] = g[i] * (scale[i] + 1.0);
-                        }
-                        let m1 = sum(&gx) * inv_h;
-                        let m2 = dot(&gx, &xhat) * inv_h;
-                        for ((dx, gx), xh) in dx.iter_mut().zip(&gx).zip(&xhat) {
-                            *dx = (gx - m1 - xh * m2) / std;
-                        }
-                    }
+                    simd(
+                        #[inline(always)]
+                        || {
+                            let mut xhat = vec![0f32; h];
+                            let mut gx = vec![0f32; h];
+                            let rows = dx.chunks_exact_mut(h).zip(x.chunks_exact(h));
+                            for ((dx, x), g) in rows.zip(g.chunks_exact(h)) {
+                                let (mean, std) = moments(x, eps);
+                                for (xh, x) in xhat.iter_mut().zip(x) {
+                                    *xh = (x - mean) / std;
+                                }
+                                for i in 0..h {
+                                    dshift[i] += g[i];
+                                    dscale[i] += g[i] * xhat[i];
+                                    gx[i] = g[i] * (scale[i] + 1.0);
+                                }
+                                let m1 = sum(&gx) * inv_h;
+                                let m2 = dot(&gx, &xhat) * inv_h;
+                                for ((dx, gx), xh) in dx.iter_mut().zip(&gx).zip(&xhat) {
+                                    *dx = (gx - m1 - xh * m2) / std;
+                                }
+                            }
+                        },
+                    )
                 });
         }
         Ok((

@@ -7,7 +7,7 @@ use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{View, composed, fused, tensor};
+use super::{View, composed, fused, simd, tensor};
 
 /// `x Wᵀ + b` over the last dimension of `x` `[.., in]`, `w` `[out, in]`, `b` `[out]`
 /// → `[.., out]` (as [`composed::linear`], candle's `Linear`).
@@ -65,10 +65,17 @@ impl CustomOp3 for Linear {
         };
         let bias = super::values(s3, l3)?;
         if out > 0 {
-            y.par_chunks_mut(out).with_min_len(64).for_each(|row| {
-                for (v, b) in row.iter_mut().zip(bias) {
-                    *v += b;
-                }
+            y.par_chunks_mut(64 * out).for_each(|rows| {
+                simd(
+                    #[inline(always)]
+                    || {
+                        for row in rows.chunks_exact_mut(out) {
+                            for (v, b) in row.iter_mut().zip(bias) {
+                                *v += b;
+                            }
+                        }
+                    },
+                )
             });
         }
         Ok((CpuStorage::F32(y), shape))
@@ -91,11 +98,17 @@ impl CustomOp3 for Linear {
         let mut db = vec![0f32; out];
         if out > 0 {
             let gv = View::of(&g)?;
-            for row in gv.values()?.chunks_exact(out) {
-                for (d, v) in db.iter_mut().zip(row) {
-                    *d += v;
-                }
-            }
+            let g = gv.values()?;
+            simd(
+                #[inline(always)]
+                || {
+                    for row in g.chunks_exact(out) {
+                        for (d, v) in db.iter_mut().zip(row) {
+                            *d += v;
+                        }
+                    }
+                },
+            );
         }
         Ok((Some(dx), Some(dw), Some(tensor(db, &[out])?)))
     }

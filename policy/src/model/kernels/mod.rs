@@ -99,9 +99,49 @@ fn storage(data: Vec<f32>) -> CpuStorage {
     CpuStorage::F32(data)
 }
 
+/// Runs `f` inside a function compiled for AVX2 when the CPU has it, so that the
+/// loops `f` inlines vectorise eight lanes wide instead of SSE2's four. The loops
+/// keep their operations and order (no fused multiply-adds: Rust does not contract
+/// `a * b + c`), so the results are the same bits either way.
+#[inline(always)]
+fn simd<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just above), the one requirement of
+            // calling a function compiled with `target_feature(enable = "avx2")`.
+            return unsafe { avx2(f) };
+        }
+    }
+    f()
+}
+
+/// The largest of `x`'s values (`−∞` for none), in eight lanes; NaNs are skipped
+/// unless first in a lane, as `maxps` does.
+#[inline(always)]
+fn max(x: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; 8];
+    let chunks = x.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a = if *v > *a { *v } else { *a };
+        }
+    }
+    let mut m = f32::NEG_INFINITY;
+    for v in acc.iter().chain(rest) {
+        m = if *v > m { *v } else { m };
+    }
+    m
+}
+
 /// Sum of `x`'s values in eight interleaved lanes (so the compiler vectorises it);
 /// the lanes' order is fixed, so the result does not depend on threads.
-#[inline]
+#[inline(always)]
 fn sum(x: &[f32]) -> f32 {
     let mut acc = [0f32; 8];
     let chunks = x.chunks_exact(8);
@@ -119,7 +159,7 @@ fn sum(x: &[f32]) -> f32 {
 }
 
 /// `Σ x_i y_i`, in [`sum`]'s lanes.
-#[inline]
+#[inline(always)]
 fn dot(x: &[f32], y: &[f32]) -> f32 {
     let mut acc = [0f32; 8];
     let xs = x.chunks_exact(8);

@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{View, composed, exp, fused, storage, tensor, values};
+use super::{View, composed, exp, fused, simd, storage, tensor, values};
 
 /// Elements per parallel task.
 const CHUNK: usize = 4096;
@@ -30,9 +30,14 @@ impl CustomOp1 for Silu {
         out.par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
             .for_each(|(out, x)| {
-                for (o, v) in out.iter_mut().zip(x) {
-                    *o = v / (1.0 + exp(-v));
-                }
+                simd(
+                    #[inline(always)]
+                    || {
+                        for (o, v) in out.iter_mut().zip(x) {
+                            *o = v / (1.0 + exp(-v));
+                        }
+                    },
+                )
             });
         Ok((storage(out), l.shape().clone()))
     }
@@ -47,10 +52,15 @@ impl CustomOp1 for Silu {
             .zip(xs.par_chunks(CHUNK))
             .zip(ys.par_chunks(CHUNK).zip(g.par_chunks(CHUNK)))
             .for_each(|((dx, x), (y, g))| {
-                for (((d, x), y), g) in dx.iter_mut().zip(x).zip(y).zip(g) {
-                    let s = 1.0 / (exp(-x) + 1.0);
-                    *d = g * (s * (1.0 - y) + y);
-                }
+                simd(
+                    #[inline(always)]
+                    || {
+                        for (((d, x), y), g) in dx.iter_mut().zip(x).zip(y).zip(g) {
+                            let s = 1.0 / (exp(-x) + 1.0);
+                            *d = g * (s * (1.0 - y) + y);
+                        }
+                    },
+                )
             });
         Ok(Some(tensor(dx, x.dims())?))
     }
