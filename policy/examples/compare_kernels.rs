@@ -2,7 +2,8 @@
 //! the default Baseline/State and Teacher/State models from seed 0, the default
 //! training settings, `STEPS` optimizer steps on random batches of 64 (the same
 //! batches for both), the loss every `STEPS / 10` steps side by side, then how far
-//! apart the two runs' weights ended and each run's time.
+//! apart the two runs' weights ended and each run's time; then one-chunk inference
+//! at batch 1 (10 Euler steps) with the kernels on and off, alternated five times.
 //!
 //! `RAYON_NUM_THREADS=1 cargo run --release -p haptic-policy --example
 //! compare_kernels [-- STEPS]`
@@ -116,6 +117,26 @@ fn main() -> Result<()> {
             1e3 * tf / steps as f64,
             1e3 * tc / steps as f64,
             tc / tf
+        );
+    }
+    for kind in [
+        PolicyKind::Baseline,
+        PolicyKind::Teacher,
+        PolicyKind::Student,
+    ] {
+        let cfg = ModelConfig::so101(kind, ObsMode::State);
+        let (mut on, mut off) = (vec![], vec![]);
+        for _ in 0..5 {
+            kernels::set_enabled(true);
+            on.push(haptic_policy::bench::inference_ms(&cfg, 40)?);
+            kernels::set_enabled(false);
+            off.push(haptic_policy::bench::inference_ms(&cfg, 40)?);
+        }
+        on.sort_by(f64::total_cmp);
+        off.sort_by(f64::total_cmp);
+        println!(
+            "{kind:?}/State one chunk at batch 1: fused {:.2} ms, composed {:.2} ms (medians of 5 medians)",
+            on[2], off[2]
         );
     }
     kernels::set_enabled(true);
