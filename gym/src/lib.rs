@@ -5,7 +5,8 @@
 //! Its parts: one episode stepped tick by tick (`core`: [`core::Core`], the GIL
 //! released while the twin steps), the cameras (`cameras`: [`cameras::Cameras`],
 //! bound to the thread that made them), the tactile safety reward computed online
-//! (`reward`), and what the tests and benchmarks need beside (`extra`: the scripted
+//! (`reward`), a trained checkpoint answering the env's observations
+//! (`policy`: [`policy::FlowPolicy`]), and what the tests and benchmarks need beside (`extra`: the scripted
 //! expert's servo targets, the Rust loop's own speed). Errors
 //! become `ValueError` (bad input) or `RuntimeError` (the twin failed); no panic
 //! crosses into Python.
@@ -16,6 +17,7 @@ use pyo3::prelude::*;
 mod cameras;
 mod core;
 mod extra;
+mod policy;
 mod reward;
 
 /// A `ValueError` naming what was wrong with the caller's input.
@@ -33,6 +35,7 @@ pub(crate) fn runtime_error(e: impl std::fmt::Display) -> PyErr {
 fn _internal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<core::Core>()?;
     m.add_class::<cameras::Cameras>()?;
+    m.add_class::<policy::FlowPolicy>()?;
     m.add_function(wrap_pyfunction!(extra::expert_targets, m)?)?;
     m.add_function(wrap_pyfunction!(extra::bench_rust_loop, m)?)?;
     m.add("CAMERAS", haptic_dataset::record::CAMERAS.to_vec())?;

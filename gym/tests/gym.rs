@@ -5,7 +5,8 @@
 //! twice. The Python is `HAPTIC_TWIN_PYTHON`, else the checkout's `.venv/bin/python`
 //! (with gymnasium and pytest: `scripts/setup-python.sh`); without one the tests say
 //! SKIP, and fail under CI. The expert test also runs `haptic-twin rollout` from the
-//! same target folder when it is built there (`cargo test --workspace` builds it).
+//! same target folder when it is built there (`cargo test --workspace` builds it), and
+//! the trained-policy test needs it (generate, train, eval).
 
 // tests: a failed unwrap is a failed test
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -123,4 +124,15 @@ fn expert_replay_reproduces_the_rust_rollout() {
 #[test]
 fn actions_are_checked_and_seeds_set_the_world() {
     pytest("test_actions.py");
+}
+
+#[test]
+fn a_trained_policy_from_python_runs_evals_trials() {
+    if !profile_dir().join("haptic-twin").is_file() {
+        let msg = "SKIP (test_policy.py): the haptic-twin binary is not built in this target folder (cargo test --workspace builds it)";
+        assert!(std::env::var_os("CI").is_none(), "CI needs it: {msg}");
+        eprintln!("{msg}");
+        return;
+    }
+    pytest("test_policy.py");
 }

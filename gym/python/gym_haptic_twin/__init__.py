@@ -7,15 +7,17 @@
 Ids: `gym_haptic_twin/Jar-v0`, `Waffles-v0`, `Egg-v0` (the shipped scenarios) and
 `Scenario-v0` (any scenario file: `gym.make(..., scenario="my/task.toml")`). Each
 is wrapped in a `TimeLimit` at its scenario's time limit. This module only
-registers; the environment is `gym_haptic_twin.env.HapticTwinEnv`, the LeRobot
+registers; the environment is `gym_haptic_twin.env.HapticTwinEnv`, trained
+checkpoints `gym_haptic_twin.policy` (`FlowPolicy`, `ChunkedPolicy`), the LeRobot
 plugin `gym_haptic_twin.lerobot` (imported only when LeRobot is there).
 """
 
 import gymnasium as gym
 
 from .env import HapticTwinEnv, make_env
+from .policy import ChunkedPolicy, FlowPolicy
 
-__all__ = ["HapticTwinEnv", "make_env", "TASKS", "register"]
+__all__ = ["HapticTwinEnv", "make_env", "FlowPolicy", "ChunkedPolicy", "TASKS", "register"]
 
 #: task id -> the shipped scenario it runs
 TASKS = {"Jar-v0": "jar", "Waffles-v0": "waffles", "Egg-v0": "egg", "Scenario-v0": "jar"}
@@ -32,6 +34,9 @@ def register() -> None:
             entry_point="gym_haptic_twin.env:make_env",
             kwargs={"scenario": scenario},
             disable_env_checker=False,
+            # the core refuses a step before reset() itself; without the wrapper
+            # LeRobot's `hasattr(env, "task_description")` reaches TaskTimeLimit
+            order_enforce=False,
         )
 
 

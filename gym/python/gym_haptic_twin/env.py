@@ -164,9 +164,28 @@ class HapticTwinEnv(gym.Env):
         super().close()
 
 
+class TaskTimeLimit(gym.wrappers.TimeLimit):
+    """`TimeLimit` that also shows the env's `task` and `task_description`.
+
+    gymnasium's wrappers do not forward attributes, and LeRobot's eval loop asks
+    `hasattr(env, "task_description")` of the env `gym.make` returned to pass the
+    instruction to the policy: without this it warns and passes an empty string."""
+
+    @property
+    def task(self) -> str:
+        return self.env.unwrapped.task
+
+    @property
+    def task_description(self) -> str:
+        return self.env.unwrapped.task_description
+
+
 def make_env(scenario: str = "jar", max_episode_steps: int | None = None, **kwargs) -> gym.Env:
     """The registered ids' entry point: the env wrapped in a `TimeLimit` at the
     scenario's own time limit (the tick at which the twin's clock reaches it), so that
-    any scenario file gets its own limit."""
+    any scenario file gets its own limit. The ids are registered without gymnasium's
+    `OrderEnforcing` (the core refuses a step before `reset` itself), so that with the
+    env checker off (as LeRobot makes envs) `gym.make` returns this wrapper, whose
+    `task_description` LeRobot finds."""
     env = HapticTwinEnv(scenario=scenario, **kwargs)
-    return gym.wrappers.TimeLimit(env, max_episode_steps or env.max_steps)
+    return TaskTimeLimit(env, max_episode_steps or env.max_steps)

@@ -45,3 +45,19 @@ def test_pixels_and_scenario_files():
         gym.make("gym_haptic_twin/Scenario-v0", scenario="no_such_task")
     with pytest.raises(ValueError, match="unknown camera"):
         gym.make("gym_haptic_twin/Jar-v0", obs_type="all", cameras=["side"])
+
+
+def test_lerobot_finds_the_task_description():
+    # LeRobot builds its vector env from gym.make(id, disable_env_checker=True) and
+    # asks `hasattr(env.envs[0], "task_description")` before `env.call(...)`
+    venv = gym.vector.SyncVectorEnv(
+        [lambda: gym.make("gym_haptic_twin/Egg-v0", disable_env_checker=True)] * 2)
+    first = venv.envs[0]
+    assert hasattr(first, "task_description") and first.task == first.unwrapped.task
+    assert venv.call("task_description") == (first.unwrapped.task_description,) * 2
+    assert "egg" in first.task_description.lower()
+    # no gymnasium OrderEnforcing: the core refuses a step before reset itself
+    env = gym.make("gym_haptic_twin/Jar-v0", disable_env_checker=True)
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step"):
+        env.step(env.action_space.sample())
+    venv.close()

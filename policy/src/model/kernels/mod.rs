@@ -24,6 +24,7 @@ mod layer_norm;
 mod linear;
 mod silu;
 
+use std::sync::LazyLock;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use candle_core::{CpuStorage, DType, Device, Layout, Storage, StorageRef, Tensor};
@@ -34,8 +35,24 @@ pub use layer_norm::layer_norm_modulate;
 pub use linear::linear;
 pub use silu::silu;
 
-/// Whether the fused kernels run where they can (see [`set_enabled`]).
-static ENABLED: AtomicBool = AtomicBool::new(true);
+/// The environment variable that turns the fused kernels off for a whole process
+/// (`HAPTIC_TWIN_KERNELS=off`): how `train` or `reproduce` runs the composed maths
+/// for an A/B comparison of models or timings, with no rebuild.
+pub const KERNELS_ENV: &str = "HAPTIC_TWIN_KERNELS";
+
+/// Whether the fused kernels run where they can (see [`set_enabled`]): on unless
+/// [`KERNELS_ENV`] says `off` (or `0`, `false`) when the first kernel runs.
+static ENABLED: LazyLock<AtomicBool> = LazyLock::new(|| {
+    let off = std::env::var(KERNELS_ENV)
+        .map(|v| {
+            matches!(
+                v.trim().to_ascii_lowercase().as_str(),
+                "off" | "0" | "false"
+            )
+        })
+        .unwrap_or(false);
+    AtomicBool::new(!off)
+});
 
 /// Turns the fused kernels off (every function then runs its [`composed`] maths,
 /// op for op what the velocity network was before them) or back on, for the whole
