@@ -51,6 +51,9 @@ impl Running {
     }
 }
 
+/// What a step returns to Python: `(observation, reward, terminated, truncated, info)`.
+type Stepped<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
+
 /// How an episode stands after a step.
 #[derive(Clone, Default)]
 struct Status {
@@ -236,78 +239,11 @@ impl Core {
     /// One control tick; returns `(observation, reward, terminated, truncated, info)`.
     /// `action`: 12 values, float32 LeRobot units (float64 servo radians with
     /// `action_units="servo"`).
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>)> {
-        let command = self.command(action)?;
-        if self.status.terminated || self.status.truncated {
-            return Err(runtime_error(
-                "the episode has ended (terminated or truncated): call reset() first",
-            ));
-        }
-        let Some(run) = self.run.as_mut() else {
-            return Err(runtime_error("call reset() before step()"));
-        };
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Stepped<'py>> {
+        let command = self.prepare(action)?;
+        let run = self.run_mut()?;
         let tick = py.detach(|| run.step(&command)).map_err(runtime_error)?;
-        let cl = &mut run.0;
-        let ran = !matches!(tick, Tick::Invalid(_));
-        let mut reward = 0.0;
-        if ran && let Some(r) = &mut self.reward {
-            let frame = cl.tactile.last().copied().unwrap_or_default();
-            let closed = cl.closing.last().copied().unwrap_or(false);
-            reward = r.step(&frame, closed);
-        }
-        let status = match tick {
-            Tick::Running => {
-                let timed_out = cl.ep.timed_out();
-                let o = cl.judge().map_err(runtime_error)?;
-                let (failure, reason) = classified(cl, self.start, &o, timed_out)?;
-                Status {
-                    truncated: timed_out,
-                    failure: failure.filter(|_| timed_out),
-                    reason,
-                    ..Status::default()
-                }
-            }
-            Tick::Ended(o) => {
-                let (failure, reason) = classified(cl, self.start, &o, false)?;
-                Status {
-                    terminated: !o.success || self.terminate_on_success,
-                    success: o.success,
-                    failure,
-                    reason,
-                    ..Status::default()
-                }
-            }
-            Tick::Invalid(msg) => Status {
-                terminated: true,
-                failure: Some(FailureKind::InvalidAction),
-                reason: msg,
-                ..Status::default()
-            },
-            Tick::Unstable(msg) => Status {
-                terminated: true,
-                failure: Some(FailureKind::Unstable),
-                reason: msg,
-                ..Status::default()
-            },
-        };
-        if self.sparse {
-            reward = if status.success { 1.0 } else { 0.0 };
-        }
-        self.status = status;
-        let obs = self.observation(py)?;
-        let info = self.info(py, false)?;
-        Ok((
-            obs,
-            reward,
-            self.status.terminated,
-            self.status.truncated,
-            info,
-        ))
+        self.conclude(py, tick)
     }
 
     /// The episode's running qpos digest (eval's `qpos_hash`, 16 hex digits).
@@ -344,6 +280,93 @@ enum Command {
 }
 
 impl Core {
+    /// Checks `action` and that the episode can take a step: the command to run.
+    fn prepare(&self, action: &Bound<'_, PyAny>) -> PyResult<Command> {
+        let command = self.command(action)?;
+        if self.status.terminated || self.status.truncated {
+            return Err(runtime_error(
+                "the episode has ended (terminated or truncated): call reset() first",
+            ));
+        }
+        if self.run.is_none() {
+            return Err(runtime_error("call reset() before step()"));
+        }
+        Ok(command)
+    }
+
+    fn run_mut(&mut self) -> PyResult<&mut Running> {
+        self.run
+            .as_mut()
+            .ok_or_else(|| runtime_error("call reset() before step()"))
+    }
+
+    /// What a tick came to: the reward, the episode's status, the observation and
+    /// the info of the step that ran it.
+    fn conclude<'py>(&mut self, py: Python<'py>, tick: Tick) -> PyResult<Stepped<'py>> {
+        let start = self.start;
+        let terminate_on_success = self.terminate_on_success;
+        let run = self
+            .run
+            .as_mut()
+            .ok_or_else(|| runtime_error("call reset() before step()"))?;
+        let cl = &mut run.0;
+        let ran = !matches!(tick, Tick::Invalid(_));
+        let mut reward = 0.0;
+        if ran && let Some(r) = &mut self.reward {
+            let frame = cl.tactile.last().copied().unwrap_or_default();
+            let closed = cl.closing.last().copied().unwrap_or(false);
+            reward = r.step(&frame, closed);
+        }
+        let status = match tick {
+            Tick::Running => {
+                let timed_out = cl.ep.timed_out();
+                let o = cl.judge().map_err(runtime_error)?;
+                let (failure, reason) = classified(cl, start, &o, timed_out)?;
+                Status {
+                    truncated: timed_out,
+                    failure: failure.filter(|_| timed_out),
+                    reason,
+                    ..Status::default()
+                }
+            }
+            Tick::Ended(o) => {
+                let (failure, reason) = classified(cl, start, &o, false)?;
+                Status {
+                    terminated: !o.success || terminate_on_success,
+                    success: o.success,
+                    failure,
+                    reason,
+                    ..Status::default()
+                }
+            }
+            Tick::Invalid(msg) => Status {
+                terminated: true,
+                failure: Some(FailureKind::InvalidAction),
+                reason: msg,
+                ..Status::default()
+            },
+            Tick::Unstable(msg) => Status {
+                terminated: true,
+                failure: Some(FailureKind::Unstable),
+                reason: msg,
+                ..Status::default()
+            },
+        };
+        if self.sparse {
+            reward = if status.success { 1.0 } else { 0.0 };
+        }
+        self.status = status;
+        let obs = self.observation(py)?;
+        let info = self.info(py, false)?;
+        Ok((
+            obs,
+            reward,
+            self.status.terminated,
+            self.status.truncated,
+            info,
+        ))
+    }
+
     fn running(&self) -> PyResult<&Running> {
         self.run
             .as_ref()
@@ -465,4 +488,51 @@ impl Core {
         }
         Ok(d)
     }
+}
+
+/// One control tick of each of `cores` (distinct envs), `actions[i]` for
+/// `cores[i]`, the ticks run in parallel on the CPU's cores with the GIL released
+/// (rayon); returns each core's `step` result, in order. Each episode's tick is the
+/// one `Core::step` would run, so the results do not depend on how many run at once.
+#[pyfunction]
+pub fn step_many<'py>(
+    py: Python<'py>,
+    cores: Vec<Bound<'py, Core>>,
+    actions: Vec<Bound<'py, PyAny>>,
+) -> PyResult<Vec<Stepped<'py>>> {
+    use rayon::prelude::*;
+    if cores.len() != actions.len() {
+        return Err(value_error(format!(
+            "step_many: {} envs but {} actions",
+            cores.len(),
+            actions.len()
+        )));
+    }
+    let mut refs = cores
+        .iter()
+        .map(|c| {
+            c.try_borrow_mut()
+                .map_err(|_| value_error("step_many: the same env twice, or an env in use"))
+        })
+        .collect::<PyResult<Vec<PyRefMut<'py, Core>>>>()?;
+    let commands = refs
+        .iter()
+        .zip(&actions)
+        .map(|(c, a)| c.prepare(a))
+        .collect::<PyResult<Vec<Command>>>()?;
+    let mut runs = refs
+        .iter_mut()
+        .map(|c| c.run_mut())
+        .collect::<PyResult<Vec<&mut Running>>>()?;
+    let ticks: Vec<haptic_eval::Result<Tick>> = py.detach(|| {
+        runs.par_iter_mut()
+            .zip(commands.par_iter())
+            .map(|(run, command)| run.step(command))
+            .collect()
+    });
+    drop(runs);
+    refs.iter_mut()
+        .zip(ticks)
+        .map(|(core, tick)| core.conclude(py, tick.map_err(runtime_error)?))
+        .collect()
 }

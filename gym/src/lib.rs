@@ -3,7 +3,7 @@
 //! `python/gym_haptic_twin/env.py`.
 //!
 //! Its parts: one episode stepped tick by tick (`core`: [`core::Core`], the GIL
-//! released while the twin steps), the cameras (`cameras`: [`cameras::Cameras`],
+//! released while the twin steps; [`core::step_many`] ticks several at once), the cameras (`cameras`: [`cameras::Cameras`],
 //! bound to the thread that made them), the tactile safety reward computed online
 //! (`reward`), a trained checkpoint answering the env's observations
 //! (`policy`: [`policy::FlowPolicy`]), and what the tests and benchmarks need beside (`extra`: the scripted
@@ -36,6 +36,7 @@ fn _internal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<core::Core>()?;
     m.add_class::<cameras::Cameras>()?;
     m.add_class::<policy::FlowPolicy>()?;
+    m.add_function(wrap_pyfunction!(core::step_many, m)?)?;
     m.add_function(wrap_pyfunction!(extra::expert_targets, m)?)?;
     m.add_function(wrap_pyfunction!(extra::bench_rust_loop, m)?)?;
     m.add("CAMERAS", haptic_dataset::record::CAMERAS.to_vec())?;

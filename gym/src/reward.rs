@@ -4,8 +4,8 @@
 //! `eval`'s report compute offline over a whole episode. Offline, a step whose
 //! successor loses both pads with the gripper still closed is re-scored as a slip
 //! (`slip_on_contact_loss`); online that correction is added to the step that reveals
-//! it, so that an episode's rewards sum to the offline `Σ r_t` (by construction; no
-//! test compares the two yet). The calibration comes from
+//! it, so that an episode's rewards sum to the offline `Σ r_t` (the test below compares
+//! the two on clean and faulty expert episodes). The calibration comes from
 //! a `calibration.json` (`haptic-twin reward`'s) or, by default, from the scripted
 //! expert's clean episodes of the scenario (seeds 0, 1, 2), made once per scenario
 //! and process. Touches the twin only to run those expert episodes.
@@ -126,4 +126,57 @@ pub fn expert_calibration(scenario: &Scenario) -> Result<Calibration, String> {
         .map_err(|e| e.to_string())?
         .insert(key, cal.clone());
     Ok(cal)
+}
+
+#[cfg(test)]
+mod tests {
+    // tests: a failed unwrap is a failed test
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use haptic_reward::episode::score_episode;
+
+    /// The env's rewards (one `OnlineReward::step` per tick, on the frames eval's
+    /// reward input holds, as `Core::step` feeds them) sum to the offline scorer's
+    /// `Σ r_t` of the same episode: clean, squeezed too hard, and gripped too lightly
+    /// (whose slips and contact losses take the correction path).
+    #[test]
+    fn online_rewards_sum_to_the_offline_episode() {
+        let scenario = Scenario::resolve("jar").unwrap();
+        let cal = expert_calibration(&scenario).unwrap();
+        let cfg = RewardConfig::default();
+        let mut slips = 0;
+        for (seed, fault) in [
+            (5, Fault::None),
+            (6, Fault::OverSqueeze),
+            (7, Fault::UnderGrip),
+        ] {
+            let (outcome, record) = run_expert_recorded(
+                &scenario,
+                seed,
+                fault,
+                Some(haptic_tasks::episode::RecordOptions::default()),
+            )
+            .unwrap();
+            let input = record.reward_input(0, 0, &outcome);
+            let offline = score_episode(&input, &cfg, &cal);
+            let mut online = OnlineReward::new(cal.clone());
+            let r: Vec<f64> = input
+                .tactile
+                .iter()
+                .zip(&input.gripper_closed)
+                .map(|(f, &c)| online.step(f, c))
+                .collect();
+            assert_eq!(r.len(), offline.steps.len());
+            let sum_on: f64 = r.iter().sum();
+            let sum_off: f64 = offline.steps.iter().map(|s| s.r).sum();
+            assert!(
+                (sum_on - sum_off).abs() <= 1e-9 * sum_off.abs().max(1.0),
+                "{fault:?}: online {sum_on} vs offline {sum_off}"
+            );
+            assert!(sum_off < 0.0, "{fault:?}: a grasp scores some penalty");
+            slips += offline.steps.iter().filter(|s| s.slip).count();
+        }
+        assert!(slips > 0, "the under-grip's slips exercise the slip terms");
+    }
 }

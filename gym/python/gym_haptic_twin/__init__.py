@@ -6,7 +6,9 @@
 
 Ids: `gym_haptic_twin/Jar-v0`, `Waffles-v0`, `Egg-v0` (the shipped scenarios) and
 `Scenario-v0` (any scenario file: `gym.make(..., scenario="my/task.toml")`). Each
-is wrapped in a `TimeLimit` at its scenario's time limit. This module only
+is wrapped in a `TimeLimit` at its scenario's time limit; `gym.make_vec(id,
+num_envs=N)` gives `HapticTwinVectorEnv` (the envs ticked in parallel in Rust).
+This module only
 registers; the environment is `gym_haptic_twin.env.HapticTwinEnv`, trained
 checkpoints `gym_haptic_twin.policy` (`FlowPolicy`, `ChunkedPolicy`), the LeRobot
 plugin `gym_haptic_twin.lerobot` (imported only when LeRobot is there).
@@ -16,8 +18,9 @@ import gymnasium as gym
 
 from .env import HapticTwinEnv, make_env
 from .policy import ChunkedPolicy, FlowPolicy
+from .vector import HapticTwinVectorEnv
 
-__all__ = ["HapticTwinEnv", "make_env", "FlowPolicy", "ChunkedPolicy", "TASKS", "register"]
+__all__ = ["HapticTwinEnv", "HapticTwinVectorEnv", "make_env", "FlowPolicy", "ChunkedPolicy", "TASKS", "register"]
 
 #: task id -> the shipped scenario it runs
 TASKS = {"Jar-v0": "jar", "Waffles-v0": "waffles", "Egg-v0": "egg", "Scenario-v0": "jar"}
@@ -32,6 +35,7 @@ def register() -> None:
         gym.register(
             id=env_id,
             entry_point="gym_haptic_twin.env:make_env",
+            vector_entry_point="gym_haptic_twin.vector:make_vector_env",
             kwargs={"scenario": scenario},
             disable_env_checker=False,
             # the core refuses a step before reset() itself; without the wrapper

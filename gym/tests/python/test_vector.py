@@ -1,8 +1,11 @@
 """Vector envs as LeRobot makes them (`autoreset_mode=SAME_STEP`): a jar episode per
-env run to its end, the finished env reset in the same step, the final info kept."""
+env run to its end, the finished env reset in the same step, the final info kept; in
+gymnasium's SyncVectorEnv and in our own HapticTwinVectorEnv (`gym.make_vec`, the
+ticks run in parallel in Rust), each the very episodes a single env runs."""
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import gym_haptic_twin  # noqa: F401  (registers the ids)
 from gym_haptic_twin import _internal
@@ -30,13 +33,25 @@ def _single_run_lengths(actions):
     return out
 
 
-def test_sync_vector_env_same_step_autoreset_runs_jar_episodes_to_their_end():
-    actions = _expert_actions()
-    single = _single_run_lengths(actions)
-    venv = gym.vector.SyncVectorEnv(
+def _sync():
+    return gym.vector.SyncVectorEnv(
         [lambda: gym.make("gym_haptic_twin/Jar-v0", action_units="servo", reward="sparse")] * 2,
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
+
+
+def _ours():
+    venv = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2, action_units="servo",
+                        reward="sparse", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    assert isinstance(venv, gym_haptic_twin.HapticTwinVectorEnv)
+    return venv
+
+
+@pytest.mark.parametrize("make", [_sync, _ours], ids=["SyncVectorEnv", "HapticTwinVectorEnv"])
+def test_vector_env_same_step_autoreset_runs_jar_episodes_to_their_end(make):
+    actions = _expert_actions()
+    single = _single_run_lengths(actions)
+    venv = make()
     obs, info = venv.reset(seed=SEEDS)
     assert obs["agent_pos"].shape == (2, 12) and obs["tactile"].shape == (2, 2, 10, 10)
     ended = {}
@@ -75,3 +90,47 @@ def test_async_vector_env_steps_in_subprocesses():
     assert info["qpos_digest"][0] == info["qpos_digest"][1]
     assert np.array_equal(obs["environment_state"][0], obs["environment_state"][1])
     venv.close()
+
+
+def test_our_vector_env_next_step_autoreset_and_tactile_rewards():
+    # the same episodes as single envs, with the tactile reward, step by step
+    venv = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2, action_units="servo")
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    assert venv.observation_space["tactile"].shape == (2, 2, 10, 10)
+    assert venv.task_description == venv.envs[0].task_description
+    singles = [gym.make("gym_haptic_twin/Jar-v0", action_units="servo") for _ in SEEDS]
+    for env, s in zip(singles, SEEDS):
+        env.reset(seed=s)
+    obs, _ = venv.reset(seed=SEEDS)
+    actions = _expert_actions()
+    done = np.zeros(2, dtype=bool)
+    for t, a in enumerate(actions):
+        obs, reward, term, trunc, info = venv.step(a)
+        for i, env in enumerate(singles):
+            if done[i]:
+                # NEXT_STEP: the step after the end resets that env, reward 0
+                assert reward[i] == 0.0 and not term[i] and info["steps"][i] == 0
+                continue
+            o, r, te, tr, inf = env.step(a[i])
+            assert r == reward[i] and te == term[i] and tr == trunc[i], (t, i)
+            assert np.array_equal(o["tactile"], obs["tactile"][i])
+            assert inf["qpos_digest"] == info["qpos_digest"][i]
+        if done.any():
+            break
+        done = term | trunc
+    assert done.any() and t < len(actions) - 1
+    with pytest.raises(ValueError, match="must be finite"):
+        venv.step(np.full((2, 12), np.nan))
+    with pytest.raises(ValueError, match="num_envs = 0"):
+        gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=0)
+    venv.close()
+
+
+def test_step_many_refuses_the_same_env_twice():
+    env = gym.make("gym_haptic_twin/Jar-v0")
+    obs, _ = env.reset(seed=0)
+    core = env.unwrapped._core
+    with pytest.raises(ValueError, match="the same env twice"):
+        _internal.step_many([core, core], [obs["agent_pos"], obs["agent_pos"]])
+    with pytest.raises(ValueError, match="2 envs but 1 actions"):
+        _internal.step_many([core, core], [obs["agent_pos"]])

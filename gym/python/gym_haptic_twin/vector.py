@@ -1,0 +1,134 @@
+"""`HapticTwinVectorEnv`: N episodes of one scenario in one process, their ticks run
+in parallel on the CPU's cores by the Rust core (`_internal.step_many`, the GIL
+released), without the pipes and pickling of `AsyncVectorEnv`'s worker processes.
+
+    envs = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2)   # this class
+    envs = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2, vectorization_mode="async")
+
+The registered ids name it as their `vector_entry_point`, so `gym.make_vec` gives it
+unless another `vectorization_mode` is asked for. It follows `gymnasium.vector.VectorEnv`:
+batched spaces, `autoreset_mode` NEXT_STEP (default) or SAME_STEP (with
+`final_obs` / `final_info`), infos merged with `_key` masks. Each sub-env is a
+`HapticTwinEnv` with its scenario's time limit, and steps exactly as alone: the same
+seed and actions give the same episode whatever `num_envs`. Touches the twin only
+through the core.
+"""
+
+from __future__ import annotations
+
+from copy import deepcopy
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+
+from . import _internal
+from .env import HapticTwinEnv
+
+
+class HapticTwinVectorEnv(gym.vector.VectorEnv):
+    """`num_envs` episodes of one scenario stepped together (see the module).
+
+    Args:
+      num_envs: episodes run side by side.
+      autoreset_mode: `AutoresetMode.NEXT_STEP` (gymnasium's default) or
+        `SAME_STEP` (or their names as strings).
+      max_episode_steps: ticks until truncation (default the scenario's time limit).
+      **kwargs: `HapticTwinEnv`'s arguments (`scenario`, `obs_type`, `reward`, ...).
+    """
+
+    def __init__(self, num_envs: int = 2, autoreset_mode=AutoresetMode.NEXT_STEP,
+                 max_episode_steps: int | None = None, **kwargs):
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs = {num_envs}: must be at least 1")
+        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: NEXT_STEP or SAME_STEP")
+        self.envs = [HapticTwinEnv(**kwargs) for _ in range(int(num_envs))]
+        first = self.envs[0]
+        self.num_envs = len(self.envs)
+        self.max_steps = int(max_episode_steps or first.max_steps)
+        self.metadata = {**first.metadata, "autoreset_mode": mode}
+        self.render_mode = first.render_mode
+        self.task = first.task
+        self.task_description = first.task_description
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
+        self._ticks = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Resets every sub-env: `seed` an int (env i gets seed + i), a list of one
+        per env, or None. `options` are ignored (as the single env ignores them)."""
+        if seed is None or isinstance(seed, (int, np.integer)):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        super().reset(seed=seeds[0])
+        observations, infos = [], {}
+        for i, (env, s) in enumerate(zip(self.envs, seeds)):
+            obs, info = env.reset(seed=s)
+            observations.append(obs)
+            infos = self._add_info(infos, info, i)
+        self._ticks[:] = 0
+        self._autoreset[:] = False
+        self._obs = concatenate(self.single_observation_space, observations, self._obs)
+        return deepcopy(self._obs), infos
+
+    def step(self, actions):
+        """One tick of every sub-env (NEXT_STEP: the envs that ended at the last step
+        are reset instead, with reward 0)."""
+        actions = list(iterate(self.action_space, actions))
+        if len(actions) != self.num_envs:
+            raise ValueError(f"{len(actions)} actions for {self.num_envs} envs")
+        mode = self.metadata["autoreset_mode"]
+        out = [None] * self.num_envs
+        stepping = []
+        for i, env in enumerate(self.envs):
+            if mode == AutoresetMode.NEXT_STEP and self._autoreset[i]:
+                obs, info = env.reset()
+                self._ticks[i] = 0
+                out[i] = (obs, 0.0, False, False, info)
+            else:
+                stepping.append(i)
+        checked = [self.envs[i]._check(actions[i]) for i in stepping]
+        results = _internal.step_many([self.envs[i]._core for i in stepping], checked)
+        for i, (obs, reward, term, trunc, info) in zip(stepping, results):
+            self._ticks[i] += 1
+            trunc = bool(trunc) or (self._ticks[i] >= self.max_steps and not term)
+            out[i] = (self.envs[i]._observe(obs), float(reward), bool(term), trunc, info)
+        observations, infos = [], {}
+        rewards = np.zeros(self.num_envs, dtype=np.float64)
+        terms = np.zeros(self.num_envs, dtype=np.bool_)
+        truncs = np.zeros(self.num_envs, dtype=np.bool_)
+        for i, (obs, reward, term, trunc, info) in enumerate(out):
+            if mode == AutoresetMode.SAME_STEP and (term or trunc):
+                final_obs, final_info = obs, info
+                obs, info = self.envs[i].reset()
+                self._ticks[i] = 0
+                info = {**info, "final_obs": final_obs, "final_info": final_info}
+            rewards[i], terms[i], truncs[i] = reward, term, trunc
+            observations.append(obs)
+            infos = self._add_info(infos, info, i)
+        self._autoreset = terms | truncs
+        self._obs = concatenate(self.single_observation_space, observations, self._obs)
+        return deepcopy(self._obs), rewards, terms, truncs, infos
+
+    def render(self):
+        """The `top` camera of every sub-env, a tuple of (H, W, 3) uint8 frames."""
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs):
+        for env in self.envs:
+            env.close()
+
+
+def make_vector_env(num_envs: int = 2, scenario: str = "jar", **kwargs) -> HapticTwinVectorEnv:
+    """The registered ids' `vector_entry_point` (`gym.make_vec`)."""
+    return HapticTwinVectorEnv(num_envs=num_envs, scenario=scenario, **kwargs)
