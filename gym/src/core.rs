@@ -241,9 +241,8 @@ impl Core {
     /// `action_units="servo"`).
     fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Stepped<'py>> {
         let command = self.prepare(action)?;
-        let run = self.run_mut()?;
-        let tick = py.detach(|| run.step(&command)).map_err(runtime_error)?;
-        self.conclude(py, tick)
+        let reward = py.detach(|| self.advance(&command))?;
+        self.finish(py, reward)
     }
 
     /// The episode's running qpos digest (eval's `qpos_hash`, 16 hex digits).
@@ -300,9 +299,15 @@ impl Core {
             .ok_or_else(|| runtime_error("call reset() before step()"))
     }
 
-    /// What a tick came to: the reward, the episode's status, the observation and
-    /// the info of the step that ran it.
-    fn conclude<'py>(&mut self, py: Python<'py>, tick: Tick) -> PyResult<Stepped<'py>> {
+    /// Runs one tick of `command` and settles it ([`Core::settle`]); no Python
+    /// object is touched, so it runs with the GIL released.
+    fn advance(&mut self, command: &Command) -> PyResult<f64> {
+        let tick = self.run_mut()?.step(command).map_err(runtime_error)?;
+        self.settle(tick)
+    }
+
+    /// What a tick came to: the episode's status (kept) and the step's reward.
+    fn settle(&mut self, tick: Tick) -> PyResult<f64> {
         let start = self.start;
         let terminate_on_success = self.terminate_on_success;
         let run = self
@@ -356,6 +361,11 @@ impl Core {
             reward = if status.success { 1.0 } else { 0.0 };
         }
         self.status = status;
+        Ok(reward)
+    }
+
+    /// The step's return to Python once [`Core::settle`] has run.
+    fn finish<'py>(&self, py: Python<'py>, reward: f64) -> PyResult<Stepped<'py>> {
         let obs = self.observation(py)?;
         let info = self.info(py, false)?;
         Ok((
@@ -492,7 +502,8 @@ impl Core {
 
 /// One control tick of each of `cores` (distinct envs), `actions[i]` for
 /// `cores[i]`, the ticks run in parallel on the CPU's cores with the GIL released
-/// (rayon); returns each core's `step` result, in order. Each episode's tick is the
+/// (rayon) together with each step's reward and ending; returns each core's `step`
+/// result, in order. Each episode's tick is the
 /// one `Core::step` would run, so the results do not depend on how many run at once.
 #[pyfunction]
 pub fn step_many<'py>(
@@ -520,19 +531,19 @@ pub fn step_many<'py>(
         .zip(&actions)
         .map(|(c, a)| c.prepare(a))
         .collect::<PyResult<Vec<Command>>>()?;
-    let mut runs = refs
-        .iter_mut()
-        .map(|c| c.run_mut())
-        .collect::<PyResult<Vec<&mut Running>>>()?;
-    let ticks: Vec<haptic_eval::Result<Tick>> = py.detach(|| {
-        runs.par_iter_mut()
+    // the ticks and their settling (reward, status) in parallel, the GIL released;
+    // then the observations and infos, which are Python objects, one env at a time
+    let mut cores: Vec<&mut Core> = refs.iter_mut().map(|c| &mut **c).collect();
+    let rewards: Vec<PyResult<f64>> = py.detach(|| {
+        cores
+            .par_iter_mut()
             .zip(commands.par_iter())
-            .map(|(run, command)| run.step(command))
+            .map(|(core, command)| core.advance(command))
             .collect()
     });
-    drop(runs);
-    refs.iter_mut()
-        .zip(ticks)
-        .map(|(core, tick)| core.conclude(py, tick.map_err(runtime_error)?))
+    drop(cores);
+    refs.iter()
+        .zip(rewards)
+        .map(|(core, reward)| core.finish(py, reward?))
         .collect()
 }

@@ -16,12 +16,10 @@ through the core.
 
 from __future__ import annotations
 
-from copy import deepcopy
-
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+from gymnasium.vector.utils import batch_space, iterate
 
 from . import _internal
 from .env import HapticTwinEnv
@@ -57,7 +55,6 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._obs = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
         self._ticks = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
 
@@ -78,8 +75,7 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
             infos = self._add_info(infos, info, i)
         self._ticks[:] = 0
         self._autoreset[:] = False
-        self._obs = concatenate(self.single_observation_space, observations, self._obs)
-        return deepcopy(self._obs), infos
+        return _stack(observations), infos
 
     def step(self, actions):
         """One tick of every sub-env (NEXT_STEP: the envs that ended at the last step
@@ -103,22 +99,48 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
             self._ticks[i] += 1
             trunc = bool(trunc) or (self._ticks[i] >= self.max_steps and not term)
             out[i] = (self.envs[i]._observe(obs), float(reward), bool(term), trunc, info)
-        observations, infos = [], {}
-        rewards = np.zeros(self.num_envs, dtype=np.float64)
-        terms = np.zeros(self.num_envs, dtype=np.bool_)
-        truncs = np.zeros(self.num_envs, dtype=np.bool_)
-        for i, (obs, reward, term, trunc, info) in enumerate(out):
+        observations, infos = [], []
+        rewards = np.array([o[1] for o in out], dtype=np.float64)
+        terms = np.array([o[2] for o in out], dtype=np.bool_)
+        truncs = np.array([o[3] for o in out], dtype=np.bool_)
+        for i, (obs, _, term, trunc, info) in enumerate(out):
             if mode == AutoresetMode.SAME_STEP and (term or trunc):
                 final_obs, final_info = obs, info
                 obs, info = self.envs[i].reset()
                 self._ticks[i] = 0
                 info = {**info, "final_obs": final_obs, "final_info": final_info}
-            rewards[i], terms[i], truncs[i] = reward, term, trunc
             observations.append(obs)
-            infos = self._add_info(infos, info, i)
+            infos.append(info)
         self._autoreset = terms | truncs
-        self._obs = concatenate(self.single_observation_space, observations, self._obs)
-        return deepcopy(self._obs), rewards, terms, truncs, infos
+        # fresh arrays every step (what SyncVectorEnv's copy gives), stacked directly
+        return _stack(observations), rewards, terms, truncs, self._merge(infos)
+
+    def _merge(self, infos: list[dict]) -> dict:
+        """`infos` as gymnasium's `_add_info` merges them (an array per key, with its
+        `_key` mask). The common step, where every env has the same plain keys, takes
+        a quicker path to the same arrays: the infos' merging was a fifth of a step."""
+        keys = infos[0].keys()
+        if any(i.keys() != keys for i in infos) or any(
+                isinstance(v, dict) or k == "final_obs" for i in infos for k, v in i.items()):
+            merged = {}
+            for n, info in enumerate(infos):
+                merged = self._add_info(merged, info, n)
+            return merged
+        merged = {}
+        ones = np.ones(self.num_envs, dtype=np.bool_)
+        for k in keys:
+            values = [i[k] for i in infos]
+            v = values[0]
+            if type(v) in (int, float, bool) or isinstance(v, np.number):
+                a = np.array(values, dtype=type(v))
+            elif isinstance(v, np.ndarray):
+                a = np.stack(values)
+            else:
+                a = np.empty(self.num_envs, dtype=object)
+                for n, x in enumerate(values):
+                    a[n] = x
+            merged[k], merged[f"_{k}"] = a, ones.copy()
+        return merged
 
     def render(self):
         """The `top` camera of every sub-env, a tuple of (H, W, 3) uint8 frames."""
@@ -127,6 +149,13 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
     def close_extras(self, **kwargs):
         for env in self.envs:
             env.close()
+
+
+def _stack(observations: list[dict]) -> dict:
+    """The envs' observation dicts as one dict of batched arrays (nested for pixels)."""
+    first = observations[0]
+    return {k: _stack([o[k] for o in observations]) if isinstance(first[k], dict)
+            else np.stack([o[k] for o in observations]) for k in first}
 
 
 def make_vector_env(num_envs: int = 2, scenario: str = "jar", **kwargs) -> HapticTwinVectorEnv:
