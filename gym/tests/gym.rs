@@ -1,5 +1,6 @@
 //! The Python package's tests (`gym/tests/python/`, pytest), run from `cargo test`:
-//! the extension cargo just built (`target/<profile>/lib_internal.so`) and the
+//! the extension built by `cargo build -p haptic-twin-py` (`target/<profile>/lib_internal.so`,
+//! which scripts/test builds first: `cargo test` does not build a cdylib) and the
 //! package's Python sources are staged into `target/gym-python/`, which goes first on
 //! `PYTHONPATH`, so the tests always load this checkout's code and nothing is built
 //! twice. The Python is `HAPTIC_TWIN_PYTHON`, else the checkout's `.venv/bin/python`
@@ -42,11 +43,21 @@ fn staged() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let lib = profile_dir().join("lib_internal.so");
-        assert!(
-            lib.is_file(),
-            "{} is missing: cargo builds it with this package",
-            lib.display()
-        );
+        let build = "`cargo build -p haptic-twin-py` builds it (scripts/test does, before `cargo test`: cargo test does not build a cdylib)";
+        assert!(lib.is_file(), "{} is missing: {build}", lib.display());
+        // an extension older than the crate's sources would test other code
+        let built = std::fs::metadata(&lib).unwrap().modified().unwrap();
+        for dir in ["gym/src", "eval/src/runner"] {
+            for e in std::fs::read_dir(root().join(dir)).unwrap().flatten() {
+                let changed = e.metadata().unwrap().modified().unwrap();
+                assert!(
+                    changed <= built,
+                    "{} is older than {}: {build}",
+                    lib.display(),
+                    e.path().display()
+                );
+            }
+        }
         // one folder per test process; earlier runs' folders go
         let parent = profile_dir().join("gym-python");
         for e in std::fs::read_dir(&parent).into_iter().flatten().flatten() {
