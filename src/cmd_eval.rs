@@ -395,19 +395,7 @@ fn run_with(a: &EvalArgs, merged: Option<usize>) -> Result<ExitCode> {
         }
     }
     let total = cfg.policies.len() * cfg.scenarios.len() * cfg.trials;
-    let pb = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(total as u64);
-        pb.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} trials  ETA {eta}  {msg}",
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .progress_chars("=> "),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
+    let pb = trials_bar(total)?;
     pb.set_position(resumed as u64);
     pb.reset_eta();
     let progress = |t: &haptic_eval::TrialResult| {
@@ -525,4 +513,21 @@ fn run_with(a: &EvalArgs, merged: Option<usize>) -> Result<ExitCode> {
         }
         Ok(ExitCode::FAILURE)
     }
+}
+
+/// The bar over an evaluation's `total` trials on stderr (hidden when stderr is not a
+/// terminal, so logs get the summary lines only); `eval` and `sweep` share it.
+pub(crate) fn trials_bar(total: usize) -> Result<ProgressBar> {
+    if !std::io::stderr().is_terminal() {
+        return Ok(ProgressBar::hidden());
+    }
+    let pb = ProgressBar::new(total as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} trials  ETA {eta}  {msg}",
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .progress_chars("=> "),
+    );
+    Ok(pb)
 }

@@ -3,14 +3,12 @@
 //! every point, with a chart per parameter and a sensitivity ranking (see
 //! `haptic_eval::sweep`). Writes only into `--out`.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
 use haptic_eval::sweep::{self, Axis, Design, SweepConfig};
 use haptic_eval::{EvalConfig, LoopConfig, Mode, Perturbation, Sensor};
-use indicatif::{ProgressBar, ProgressStyle};
 
 /// `haptic-twin sweep`.
 #[derive(Args)]
@@ -133,19 +131,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         cfg.eval.scenarios.len(),
         cfg.eval.trials
     );
-    let pb = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(total as u64);
-        pb.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} trials  ETA {eta}  {msg}",
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .progress_chars("=> "),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
+    let pb = crate::cmd_eval::trials_bar(total)?;
     let progress = |point: usize, t: &haptic_eval::TrialResult| {
         pb.inc(1);
         pb.set_message(format!(
