@@ -55,7 +55,6 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._ticks = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -73,7 +72,6 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
             obs, info = env.reset(seed=s)
             observations.append(obs)
             infos = self._add_info(infos, info, i)
-        self._ticks[:] = 0
         self._autoreset[:] = False
         return _stack(observations), infos
 
@@ -89,15 +87,14 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         for i, env in enumerate(self.envs):
             if mode == AutoresetMode.NEXT_STEP and self._autoreset[i]:
                 obs, info = env.reset()
-                self._ticks[i] = 0
                 out[i] = (obs, 0.0, False, False, info)
             else:
                 stepping.append(i)
         checked = [self.envs[i]._check(actions[i]) for i in stepping]
         results = _internal.step_many([self.envs[i]._core for i in stepping], checked)
         for i, (obs, reward, term, trunc, info) in zip(stepping, results):
-            self._ticks[i] += 1
-            trunc = bool(trunc) or (self._ticks[i] >= self.max_steps and not term)
+            # info["steps"]: the ticks the core has run since the env's reset
+            trunc = bool(trunc) or (info["steps"] >= self.max_steps and not term)
             out[i] = (self.envs[i]._observe(obs), float(reward), bool(term), trunc, info)
         observations, infos = [], []
         rewards = np.array([o[1] for o in out], dtype=np.float64)
@@ -107,7 +104,6 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
             if mode == AutoresetMode.SAME_STEP and (term or trunc):
                 final_obs, final_info = obs, info
                 obs, info = self.envs[i].reset()
-                self._ticks[i] = 0
                 info = {**info, "final_obs": final_obs, "final_info": final_info}
             observations.append(obs)
             infos.append(info)
