@@ -45,12 +45,21 @@ fn checkpoint(dir: &Path) -> PathBuf {
 fn reactive_checkpoint(dir: &Path) -> PathBuf {
     let cfg = ModelConfig::so101(PolicyKind::Baseline, ObsMode::State);
     let (model, params) = FlowModel::init(&cfg, 7).unwrap();
+    // seeded, so every run (and every machine) gets the same checkpoint: candle's
+    // `Tensor::randn` draws from an unseeded generator, and one draw in a CI run
+    // drove the arm into the jar within a chunk
+    let mut rng = haptic_policy::SeededRng::new(11);
     let mut woken = 0;
     for (_, var) in params.vars() {
         let t = var.as_tensor();
         let size: f32 = t.abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
         if size == 0.0 {
-            let r = candle_core::Tensor::randn(0f32, 0.02, t.shape(), t.device()).unwrap();
+            let v: Vec<f32> = rng
+                .normal_vec(t.elem_count())
+                .iter()
+                .map(|x| x * 0.02)
+                .collect();
+            let r = candle_core::Tensor::from_vec(v, t.shape(), t.device()).unwrap();
             var.set(&r).unwrap();
             woken += 1;
         }
