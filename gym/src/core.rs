@@ -5,12 +5,14 @@
 //! both return numpy observations and an info dict. Touches the twin through the
 //! episode.
 
-use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use haptic_eval::runner::{ClosedLoop, FailureKind, MOVED_M, Tick, classify};
-use haptic_policy::observation::{ARM_DOF, BIMANUAL_DOF, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS};
+use haptic_policy::observation::{
+    ARM_DOF, BIMANUAL_DOF, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS, TactileMaps,
+};
 use haptic_tasks::episode::Episode;
 use haptic_tasks::scenario::Scenario;
 use haptic_tasks::units::{ArmRanges, servo_to_lerobot};
@@ -451,13 +453,24 @@ impl Core {
         d.set_item("agent_pos", PyArray1::from_slice(py, &state))?;
         let env = ep.environment_state().map_err(runtime_error)?;
         d.set_item("environment_state", PyArray1::from_slice(py, &env))?;
-        let maps = ep.tactile_maps().0;
-        let flat: Vec<f32> = maps.iter().flatten().flatten().copied().collect();
-        let tactile = PyArray1::from_vec(py, flat)
-            .reshape([TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS])
+        // the dataset's tactile features, under its names less `observation.`
+        let pads = [TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS];
+        let (maps, load) = ep.tactile_maps();
+        let maps: Bound<'py, PyArray3<f32>> = PyArray1::from_vec(py, flat(&[maps]))
+            .reshape(pads)
             .map_err(runtime_error)?;
-        let tactile: Bound<'py, PyArray3<f32>> = tactile;
-        d.set_item("tactile", tactile)?;
+        d.set_item("tactile", maps)?;
+        let load: Bound<'py, PyArray3<f32>> = PyArray1::from_vec(py, flat(&[load]))
+            .reshape(pads)
+            .map_err(runtime_error)?;
+        d.set_item("tactile_load", load)?;
+        let force = ep.pad_forces().map(|f| f as f32);
+        d.set_item("tactile_force", PyArray1::from_slice(py, &force))?;
+        let stream = ep.tactile_120hz();
+        let stream: Bound<'py, PyArray4<f32>> = PyArray1::from_vec(py, flat(&stream))
+            .reshape([stream.len(), pads[0], pads[1], pads[2]])
+            .map_err(runtime_error)?;
+        d.set_item("tactile_120hz", stream)?;
         Ok(d)
     }
 
@@ -546,4 +559,9 @@ pub fn step_many<'py>(
         .zip(rewards)
         .map(|(core, reward)| core.finish(py, reward?))
         .collect()
+}
+
+/// Tactile maps' values in row-major order (maps, pads, rows, columns).
+fn flat(maps: &[TactileMaps]) -> Vec<f32> {
+    maps.iter().flatten().flatten().flatten().copied().collect()
 }

@@ -9,6 +9,12 @@ Observations (LeRobot's env conventions):
   agent_pos          (12,) float32   both arms' joints, degrees, grippers 0..100
   environment_state  (15,) float32   object pose, carton lid frame and angle
   tactile            (2, 10, 10) float32  the right gripper's pads, newtons per taxel
+  tactile_load       (2, 10, 10) float32  the same taxels' raw loads (N)
+  tactile_force      (2,) float32         normal force on each pad (N)
+  tactile_120hz      (4, 2, 10, 10) float32  the pads' four 120 Hz readings of the
+                     last control tick, oldest first (zeros at reset)
+The tactile keys are the dataset's features less `observation.` (a LeRobot policy
+trained on a `haptic-twin generate` dataset finds every input it was trained on).
   pixels             {"top", "wrist_left", "wrist_right"}: (H, W, 3) uint8
                      (only with obs_type="pixels_agent_pos" or "all")
 """
@@ -91,6 +97,9 @@ class HapticTwinEnv(gym.Env):
             "agent_pos": spaces.Box(-inf, inf, (12,), np.float32),
             "environment_state": spaces.Box(-inf, inf, (15,), np.float32),
             "tactile": spaces.Box(0.0, inf, (2, 10, 10), np.float32),
+            "tactile_load": spaces.Box(0.0, inf, (2, 10, 10), np.float32),
+            "tactile_force": spaces.Box(0.0, inf, (2,), np.float32),
+            "tactile_120hz": spaces.Box(0.0, inf, (4, 2, 10, 10), np.float32),
         }
         if self._wants_pixels:
             w, h = self.image_size

@@ -12,8 +12,15 @@ LeRobot imports this module (every submodule of the package given to
   environment_state  -> observation.environment_state   (ENV, 15)
   pixels/<camera>    -> observation.images.<camera>     (VISUAL, H x W x 3), with
                         obs_type="pixels_agent_pos"
-  tactile            -> observation.tactile             (2 x 10 x 10; LeRobot <= 0.5
-                        drops keys it does not know, from 0.6 it passes them on)
+  tactile            -> observation.tactile             (STATE, 2 x 10 x 10)
+  tactile_load       -> observation.tactile_load        (STATE, 2 x 10 x 10)
+  tactile_force      -> observation.tactile_force       (STATE, 2)
+  tactile_120hz      -> observation.tactile_120hz       (STATE, 4 x 2 x 10 x 10)
+
+The tactile keys are the dataset's features: LeRobot <= 0.5 drops observation keys it
+does not know; from 0.6 it passes them on, and 0.7's lerobot-eval refuses a checkpoint
+that takes a feature the env does not offer (an ACT trained on our dataset takes every
+STATE feature, the four tactile ones included).
 
 Only this module imports LeRobot; the rest of the package works without it.
 """
@@ -26,6 +33,12 @@ from lerobot.envs.configs import EnvConfig
 import gym_haptic_twin  # noqa: F401  (registers the gymnasium ids)
 
 CAMERAS = ("top", "wrist_left", "wrist_right")
+TACTILE = {
+    "tactile": (2, 10, 10),
+    "tactile_load": (2, 10, 10),
+    "tactile_force": (2,),
+    "tactile_120hz": (4, 2, 10, 10),
+}
 
 
 def _features_map() -> dict[str, str]:
@@ -33,8 +46,8 @@ def _features_map() -> dict[str, str]:
         "action": "action",
         "agent_pos": "observation.state",
         "environment_state": "observation.environment_state",
-        "tactile": "observation.tactile",
     }
+    m.update({k: f"observation.{k}" for k in TACTILE})
     m.update({f"pixels/{c}": f"observation.images.{c}" for c in CAMERAS})
     return m
 
@@ -59,6 +72,7 @@ class HapticTwinEnvConfig(EnvConfig):
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(12,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(12,)),
             "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(15,)),
+            **{k: PolicyFeature(type=FeatureType.STATE, shape=s) for k, s in TACTILE.items()},
         }
     )
     features_map: dict[str, str] = field(default_factory=_features_map)

@@ -54,3 +54,31 @@ def test_expert_replay_is_the_rust_rollout(task, scenario, seed):
         if term or trunc:
             break
     assert term and info["is_success"], info["reason"]
+
+
+def test_observations_are_the_dataset_frames():
+    """Along the expert's episode, every observation is the frame `haptic-twin generate`
+    records at that tick, key by key and bit for bit (the dataset's features less
+    `observation.`): what a LeRobot policy trained on the dataset saw."""
+    targets, outcome = _internal.expert_targets("jar", 3, frames=True)
+    frames = outcome["frames"]
+    assert len(frames["tactile_120hz"]) == len(targets)
+    names = {"agent_pos": "state", "environment_state": "environment_state",
+             "tactile": "tactile", "tactile_load": "tactile_load",
+             "tactile_force": "tactile_force", "tactile_120hz": "tactile_120hz"}
+    env = gym.make("gym_haptic_twin/Jar-v0", action_units="servo", terminate_on_success=False)
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert not obs["tactile_120hz"].any(), "no reading before the first tick"
+    touched = 0
+    for t, a in enumerate(targets):
+        for key, feature in names.items():
+            want = frames[feature][t]
+            assert obs[key].shape == want.shape and obs[key].dtype == np.float32, key
+            assert np.array_equal(obs[key], want), f"{key} differs from the dataset at frame {t}"
+        # the stream's newest reading is the frame's map
+        assert np.array_equal(obs["tactile_120hz"][-1], obs["tactile"]) or t == 0
+        touched += bool(obs["tactile_force"].max() > 1.0)
+        obs, _, term, trunc, _ = env.step(a)
+        assert not (term or trunc)
+    assert touched > 30, "the grasp pressed the pads for at least a second"

@@ -60,6 +60,9 @@ pub struct Episode {
     pub substeps: usize,
     /// Latest tactile frame.
     pub last_frame: Option<TactileFrame>,
+    /// The pads' readings sampled during the last control tick, oldest first
+    /// (four at 120 Hz and 30 Hz control; see [`Episode::tactile_120hz`]).
+    tick_readings: Vec<TactileMaps>,
     /// Largest pad normal force during the episode (N).
     pub peak_force_n: f64,
     /// Servo ranges of both arms, for LeRobot units.

@@ -4,7 +4,7 @@
 //! twin only to build it.
 
 use haptic_common::SeededRng;
-use haptic_dataset::record::StageTiming;
+use haptic_dataset::record::{StageTiming, TACTILE_PER_TICK};
 use haptic_sim::damage::{DamageTracker, Integrity};
 use haptic_sim::tactile::{TactileArray, TactileConfig};
 use haptic_sim::{Side, Twin};
@@ -85,6 +85,7 @@ impl Episode {
             objects,
             substeps,
             last_frame: None,
+            tick_readings: Vec::with_capacity(TACTILE_PER_TICK),
             peak_force_n: 0.0,
             ranges,
             hash: super::state::FNV_OFFSET,

@@ -3,7 +3,7 @@
 //! digests and the time limit. Touches the twin only to read it and to render a
 //! policy's cameras.
 
-use haptic_dataset::record::CAMERAS;
+use haptic_dataset::record::{CAMERAS, TACTILE_PER_TICK};
 use haptic_policy::observation::{
     BIMANUAL_DOF, CameraFrame, ENV_STATE_DIM, InputSpec, Observation, TactileMaps,
 };
@@ -140,6 +140,18 @@ impl Episode {
             .twin
             .id(MjtObjBase::mjOBJ_JOINT, &format!("{carton}_lid_hinge"))?;
         Ok(self.twin.data().qpos()[self.twin.model().jnt_qposadr()[j] as usize])
+    }
+
+    /// The pads' readings sampled during the last control tick, oldest first, as a
+    /// frame's `observation.tactile_120hz` holds them in a dataset: the latest
+    /// [`TACTILE_PER_TICK`], zeros in front where the tick took fewer (before the
+    /// first tick, all zeros).
+    pub fn tactile_120hz(&self) -> [TactileMaps; TACTILE_PER_TICK] {
+        let mut out: [TactileMaps; TACTILE_PER_TICK] = Default::default();
+        let r = &self.tick_readings;
+        let n = r.len().min(TACTILE_PER_TICK);
+        out[TACTILE_PER_TICK - n..].copy_from_slice(&r[r.len() - n..]);
+        out
     }
 
     /// Normal force on each pad in the latest frame (N).

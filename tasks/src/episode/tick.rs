@@ -49,6 +49,7 @@ impl Episode {
                 fr.action = action;
             }
         }
+        self.tick_readings.clear();
         for _ in 0..self.substeps {
             let t0 = std::time::Instant::now();
             let frames = self.tactile.step(&mut self.twin);
@@ -61,6 +62,7 @@ impl Episode {
                 if let Some(r) = &mut self.recorder {
                     r.pending.push(maps_f32(&f.pads));
                 }
+                self.tick_readings.push(maps_f32(&f.pads));
                 self.last_frame = Some(f);
             }
             for (_, d) in &mut self.damage {

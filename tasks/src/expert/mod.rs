@@ -105,15 +105,23 @@ pub fn run_expert_perturbed(
 
 /// [`run_expert`] with the servo targets each tick ran with (left 6 then right 6,
 /// servo radians, one row per tick): replayed through a policy's loop they drive the
-/// same episode (`haptic_eval::runner::ClosedLoop::step_servo`).
+/// same episode (`haptic_eval::runner::ClosedLoop::step_servo`). With `record`,
+/// also the episode's frames as a dataset would hold them.
 pub fn run_expert_targets(
     scenario: &Scenario,
     seed: u64,
     fault: Fault,
-) -> Result<(Outcome, Vec<[f64; 12]>)> {
-    let (outcome, _, targets) =
-        run_plan(scenario, seed, fault, None, None, ExecNoiseSpec::OFF, true)?;
-    Ok((outcome, targets))
+    record: Option<RecordOptions>,
+) -> Result<(Outcome, EpisodeRecord, Vec<[f64; 12]>)> {
+    run_plan(
+        scenario,
+        seed,
+        fault,
+        record,
+        None,
+        ExecNoiseSpec::OFF,
+        true,
+    )
 }
 
 /// The expert's plan (see the module documentation), logging the targets sent when
