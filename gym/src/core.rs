@@ -5,19 +5,18 @@
 //! both return numpy observations and an info dict. Touches the twin through the
 //! episode.
 
-use numpy::{PyArray1, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use haptic_eval::runner::{ClosedLoop, FailureKind, MOVED_M, Tick, classify};
-use haptic_policy::observation::{
-    ARM_DOF, BIMANUAL_DOF, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS, TactileMaps,
-};
+use haptic_policy::observation::{ARM_DOF, BIMANUAL_DOF};
 use haptic_tasks::episode::Episode;
 use haptic_tasks::scenario::Scenario;
 use haptic_tasks::units::{ArmRanges, servo_to_lerobot};
 
 use crate::reward::{OnlineReward, calibration_from_file, expert_calibration};
+use crate::views;
 use crate::{runtime_error, value_error};
 
 /// The loop of one episode, movable to another thread while the GIL is released.
@@ -28,7 +27,7 @@ use crate::{runtime_error, value_error};
 /// `Episode::new`, and nothing here calls `Episode::record` or `set_tick_hook`, so
 /// neither is ever present; everything else in it (MuJoCo's model and data, the pads,
 /// the damage trackers) is plain owned data.
-struct Running(ClosedLoop);
+pub(crate) struct Running(pub(crate) ClosedLoop);
 
 // SAFETY: see the type's documentation: the episode never holds a camera rig or a tick
 // hook, the only members bound to a thread, and pyo3 hands out `&mut Core` to one
@@ -58,12 +57,12 @@ type Stepped<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
 
 /// How an episode stands after a step.
 #[derive(Clone, Default)]
-struct Status {
-    terminated: bool,
-    truncated: bool,
-    success: bool,
-    failure: Option<FailureKind>,
-    reason: String,
+pub(crate) struct Status {
+    pub(crate) terminated: bool,
+    pub(crate) truncated: bool,
+    pub(crate) success: bool,
+    pub(crate) failure: Option<FailureKind>,
+    pub(crate) reason: String,
 }
 
 /// One scenario's episodes, stepped as eval's closed loop steps them.
@@ -256,6 +255,12 @@ impl Core {
     fn observe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         self.observation(py)
     }
+
+    /// The current info (as `step` returns it).
+    #[pyo3(name = "info")]
+    fn info_now<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.info(py, false)
+    }
 }
 
 /// Eval's failure kind and reason for an outcome of `cl`, whose task object was
@@ -379,7 +384,7 @@ impl Core {
         ))
     }
 
-    fn running(&self) -> PyResult<&Running> {
+    pub(crate) fn running(&self) -> PyResult<&Running> {
         self.run
             .as_ref()
             .ok_or_else(|| runtime_error("call reset() first"))
@@ -447,83 +452,36 @@ impl Core {
     }
 
     fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let ep = &self.running()?.0.ep;
-        let d = PyDict::new(py);
-        let state = ep.joint_state().map_err(runtime_error)?;
-        d.set_item("agent_pos", PyArray1::from_slice(py, &state))?;
-        let env = ep.environment_state().map_err(runtime_error)?;
-        d.set_item("environment_state", PyArray1::from_slice(py, &env))?;
-        // the dataset's tactile features, under its names less `observation.`
-        let pads = [TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS];
-        let (maps, load) = ep.tactile_maps();
-        let maps: Bound<'py, PyArray3<f32>> = PyArray1::from_vec(py, flat(&[maps]))
-            .reshape(pads)
-            .map_err(runtime_error)?;
-        d.set_item("tactile", maps)?;
-        let load: Bound<'py, PyArray3<f32>> = PyArray1::from_vec(py, flat(&[load]))
-            .reshape(pads)
-            .map_err(runtime_error)?;
-        d.set_item("tactile_load", load)?;
-        let force = ep.pad_forces().map(|f| f as f32);
-        d.set_item("tactile_force", PyArray1::from_slice(py, &force))?;
-        let stream = ep.tactile_120hz();
-        let stream: Bound<'py, PyArray4<f32>> = PyArray1::from_vec(py, flat(&stream))
-            .reshape([stream.len(), pads[0], pads[1], pads[2]])
-            .map_err(runtime_error)?;
-        d.set_item("tactile_120hz", stream)?;
-        Ok(d)
+        views::observation_dict(py, &[self.observation_values()?], false)
     }
 
     fn info<'py>(&self, py: Python<'py>, at_reset: bool) -> PyResult<Bound<'py, PyDict>> {
-        let cl = &self.running()?.0;
-        let ep = &cl.ep;
-        let d = PyDict::new(py);
-        let s = &self.status;
-        d.set_item("is_success", s.success)?;
-        d.set_item("failure", s.failure.map(|f| f.name()))?;
-        d.set_item("reason", s.reason.as_str())?;
-        d.set_item("peak_force_n", ep.peak_force_n)?;
-        d.set_item("pad_force_n", ep.pad_forces().to_vec())?;
-        let name = &self.scenario.task.object;
-        let state = ep
-            .damage
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, t)| t.state().clone());
-        d.set_item("damage", state.as_ref().map_or(0.0, |s| s.damage))?;
-        d.set_item(
-            "integrity",
-            state.as_ref().map_or("intact".to_string(), |s| {
-                format!("{:?}", s.integrity).to_lowercase()
-            }),
-        )?;
-        d.set_item("slip", cl.watch.slip)?;
-        d.set_item("drop", cl.watch.drop)?;
-        d.set_item("steps", cl.ticks)?;
-        d.set_item("clamped", cl.clamped)?;
-        d.set_item("seed", ep.seed)?;
-        d.set_item("qpos_digest", format!("{:016x}", ep.qpos_digest()))?;
-        if at_reset {
-            d.set_item(
-                "start_qpos_digest",
-                format!("{:016x}", ep.qpos_now_digest()),
-            )?;
-        }
-        Ok(d)
+        views::info_dict(py, &self.info_values(at_reset)?)
+    }
+
+    /// How the episode stands after the last step.
+    pub(crate) fn status(&self) -> &Status {
+        &self.status
     }
 }
 
 /// One control tick of each of `cores` (distinct envs), `actions[i]` for
 /// `cores[i]`, the ticks run in parallel on the CPU's cores with the GIL released
-/// (rayon) together with each step's reward and ending; returns each core's `step`
-/// result, in order. Each episode's tick is the
+/// (rayon) together with each step's reward and ending. Each episode's tick is the
 /// one `Core::step` would run, so the results do not depend on how many run at once.
+///
+/// Returns each core's `step` result, in order; with `stacked`, one result for all:
+/// `(observations, rewards, terminated, truncated, infos)` with each observation
+/// key's arrays stacked (`(N, ...)`), `(N,)` arrays of the rest, and the infos merged
+/// as gymnasium's vector envs merge them (see `views::merged_info_dict`).
 #[pyfunction]
+#[pyo3(signature = (cores, actions, stacked = false))]
 pub fn step_many<'py>(
     py: Python<'py>,
     cores: Vec<Bound<'py, Core>>,
     actions: Vec<Bound<'py, PyAny>>,
-) -> PyResult<Vec<Stepped<'py>>> {
+    stacked: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     use rayon::prelude::*;
     if cores.len() != actions.len() {
         return Err(value_error(format!(
@@ -545,7 +503,7 @@ pub fn step_many<'py>(
         .map(|(c, a)| c.prepare(a))
         .collect::<PyResult<Vec<Command>>>()?;
     // the ticks and their settling (reward, status) in parallel, the GIL released;
-    // then the observations and infos, which are Python objects, one env at a time
+    // then the observations and infos, which are Python objects
     let mut cores: Vec<&mut Core> = refs.iter_mut().map(|c| &mut **c).collect();
     let rewards: Vec<PyResult<f64>> = py.detach(|| {
         cores
@@ -555,13 +513,36 @@ pub fn step_many<'py>(
             .collect()
     });
     drop(cores);
-    refs.iter()
-        .zip(rewards)
-        .map(|(core, reward)| core.finish(py, reward?))
-        .collect()
-}
-
-/// Tactile maps' values in row-major order (maps, pads, rows, columns).
-fn flat(maps: &[TactileMaps]) -> Vec<f32> {
-    maps.iter().flatten().flatten().flatten().copied().collect()
+    let rewards = rewards.into_iter().collect::<PyResult<Vec<f64>>>()?;
+    if !stacked {
+        let results = refs
+            .iter()
+            .zip(rewards)
+            .map(|(core, reward)| core.finish(py, reward))
+            .collect::<PyResult<Vec<Stepped<'py>>>>()?;
+        return Ok(results.into_pyobject(py)?.into_any());
+    }
+    let obs = refs
+        .iter()
+        .map(|c| c.observation_values())
+        .collect::<PyResult<Vec<_>>>()?;
+    let infos = refs
+        .iter()
+        .map(|c| c.info_values(false))
+        .collect::<PyResult<Vec<_>>>()?;
+    let flags = |f: fn(&Status) -> bool| {
+        PyArray1::from_vec(
+            py,
+            refs.iter().map(|c| f(c.status())).collect::<Vec<bool>>(),
+        )
+    };
+    Ok((
+        views::observation_dict(py, &obs, true)?,
+        PyArray1::from_vec(py, rewards),
+        flags(|s| s.terminated),
+        flags(|s| s.truncated),
+        views::merged_info_dict(py, &infos)?,
+    )
+        .into_pyobject(py)?
+        .into_any())
 }

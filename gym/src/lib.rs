@@ -3,7 +3,8 @@
 //! `python/gym_haptic_twin/env.py`.
 //!
 //! Its parts: one episode stepped tick by tick (`core`: [`core::Core`], the GIL
-//! released while the twin steps; [`core::step_many`] ticks several at once), the cameras (`cameras`: [`cameras::Cameras`],
+//! released while the twin steps; [`core::step_many`] ticks several at once), what
+//! Python sees of it (`views`: observations and infos, one env's or stacked), the cameras (`cameras`: [`cameras::Cameras`],
 //! bound to the thread that made them), the tactile safety reward computed online
 //! (`reward`), a trained checkpoint answering the env's observations
 //! (`policy`: [`policy::FlowPolicy`]), and what the tests and benchmarks need beside (`extra`: the scripted
@@ -19,6 +20,7 @@ mod core;
 mod extra;
 mod policy;
 mod reward;
+mod views;
 
 /// A `ValueError` naming what was wrong with the caller's input.
 pub(crate) fn value_error(msg: impl Into<String>) -> PyErr {

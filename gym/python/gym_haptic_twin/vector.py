@@ -82,20 +82,22 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         if len(actions) != self.num_envs:
             raise ValueError(f"{len(actions)} actions for {self.num_envs} envs")
         mode = self.metadata["autoreset_mode"]
-        out = [None] * self.num_envs
-        stepping = []
-        for i, env in enumerate(self.envs):
-            if mode == AutoresetMode.NEXT_STEP and self._autoreset[i]:
-                obs, info = env.reset()
-                out[i] = (obs, 0.0, False, False, info)
-            else:
-                stepping.append(i)
-        checked = [self.envs[i]._check(actions[i]) for i in stepping]
-        results = _internal.step_many([self.envs[i]._core for i in stepping], checked)
-        for i, (obs, reward, term, trunc, info) in zip(stepping, results):
-            # info["steps"]: the ticks the core has run since the env's reset
-            trunc = bool(trunc) or (info["steps"] >= self.max_steps and not term)
-            out[i] = (self.envs[i]._observe(obs), float(reward), bool(term), trunc, info)
+        if not self._autoreset.any():
+            # every env steps: one call, the results stacked and merged in Rust
+            checked = [env._check(a) for env, a in zip(self.envs, actions)]
+            obs, rewards, terms, truncs, infos = _internal.step_many(
+                [env._core for env in self.envs], checked, stacked=True)
+            # info["steps"]: the ticks each core has run since its env's reset
+            truncs |= (infos["steps"] >= self.max_steps) & ~terms
+            if not (terms | truncs).any():
+                if self.envs[0]._wants_pixels:
+                    obs.update(_stack([env._observe({}) for env in self.envs]))
+                return obs, rewards, terms, truncs, infos
+            # an episode ended: each env's own observation and info, as below
+            out = [(env._observe(env._core.observe()), float(rewards[i]), bool(terms[i]),
+                    bool(truncs[i]), env._core.info()) for i, env in enumerate(self.envs)]
+        else:
+            out = self._step_resetting(actions, mode)
         observations, infos = [], []
         rewards = np.array([o[1] for o in out], dtype=np.float64)
         terms = np.array([o[2] for o in out], dtype=np.bool_)
@@ -110,6 +112,24 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         self._autoreset = terms | truncs
         # fresh arrays every step (what SyncVectorEnv's copy gives), stacked directly
         return _stack(observations), rewards, terms, truncs, self._merge(infos)
+
+    def _step_resetting(self, actions, mode) -> list[tuple]:
+        """A step in which the envs that ended at the last step (NEXT_STEP) are reset
+        instead, with reward 0, and the others step: each env's own result."""
+        out = [None] * self.num_envs
+        stepping = []
+        for i, env in enumerate(self.envs):
+            if mode == AutoresetMode.NEXT_STEP and self._autoreset[i]:
+                obs, info = env.reset()
+                out[i] = (obs, 0.0, False, False, info)
+            else:
+                stepping.append(i)
+        checked = [self.envs[i]._check(actions[i]) for i in stepping]
+        results = _internal.step_many([self.envs[i]._core for i in stepping], checked)
+        for i, (obs, reward, term, trunc, info) in zip(stepping, results):
+            trunc = bool(trunc) or (info["steps"] >= self.max_steps and not term)
+            out[i] = (self.envs[i]._observe(obs), float(reward), bool(term), trunc, info)
+        return out
 
     def _merge(self, infos: list[dict]) -> dict:
         """`infos` as gymnasium's `_add_info` merges them (an array per key, with its
@@ -143,7 +163,7 @@ class HapticTwinVectorEnv(gym.vector.VectorEnv):
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs):
-        for env in self.envs:
+        for env in getattr(self, "envs", []):  # (none when the constructor refused)
             env.close()
 
 

@@ -134,3 +134,46 @@ def test_step_many_refuses_the_same_env_twice():
         _internal.step_many([core, core], [obs["agent_pos"], obs["agent_pos"]])
     with pytest.raises(ValueError, match="2 envs but 1 actions"):
         _internal.step_many([core, core], [obs["agent_pos"]])
+
+
+def _same(a, b, where):
+    """`a` and `b` equal as gymnasium's vector envs return them: dicts key by key,
+    arrays in shape, dtype and values (object arrays element by element)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), (where, sorted(a), sorted(b))
+        for k in a:
+            _same(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert type(a) is type(b) and len(a) == len(b), (where, a, b)
+        for n, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f"{where}[{n}]")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray), (where, type(b))
+        assert a.shape == b.shape and a.dtype == b.dtype, (where, a.shape, b.shape, a.dtype, b.dtype)
+        if a.dtype == object:
+            for x, y in zip(a, b):
+                _same(x, y, f"{where}[.]")
+        else:
+            assert np.array_equal(a, b), where
+    else:
+        assert type(a) is type(b) and a == b, (where, a, b)
+
+
+@pytest.mark.parametrize("mode", [gym.vector.AutoresetMode.NEXT_STEP,
+                                  gym.vector.AutoresetMode.SAME_STEP], ids=["next", "same"])
+def test_our_vector_env_returns_what_sync_vector_env_returns(mode):
+    """Step for step through two expert jar episodes and past their ends, our vector env
+    (stacked and merged in Rust while every env steps) returns SyncVectorEnv's
+    observations, rewards, endings and infos: keys, dtypes and values."""
+    ours = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2, action_units="servo",
+                        autoreset_mode=mode)
+    sync = gym.make_vec("gym_haptic_twin/Jar-v0", num_envs=2, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": mode}, action_units="servo")
+    assert isinstance(sync, gym.vector.SyncVectorEnv)
+    _same(ours.reset(seed=SEEDS), sync.reset(seed=SEEDS), "reset")
+    ends = 0
+    for t, a in enumerate(_expert_actions()):
+        got, want = ours.step(a), sync.step(a)
+        _same(got, want, f"step {t}")
+        ends += int((want[2] | want[3]).sum())
+    assert ends >= 2, "both episodes ended (and the envs were reset) within the run"
