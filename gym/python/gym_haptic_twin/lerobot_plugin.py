@@ -22,9 +22,14 @@ does not know; from 0.6 it passes them on, and 0.7's lerobot-eval refuses a chec
 that takes a feature the env does not offer (an ACT trained on our dataset takes every
 STATE feature, the four tactile ones included).
 
+LeRobot 0.7's `lerobot-eval` records its videos from an RGB observation, so with
+`obs_type="agent_pos"` the plugin adds the `top` camera there (`video_camera`); 0.4
+records `env.render()` and gets the state alone.
+
 Only this module imports LeRobot; the rest of the package works without it.
 """
 
+import importlib.util
 from dataclasses import dataclass, field
 
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -39,6 +44,13 @@ TACTILE = {
     "tactile_force": (2,),
     "tactile_120hz": (4, 2, 10, 10),
 }
+
+
+def _videos_from_observations() -> bool:
+    """Whether this LeRobot's `lerobot-eval` records its videos from an RGB observation
+    (0.7's `lerobot.sim` layer: `StepResult.frames`) rather than from `env.render()`
+    (0.4): with a state-only observation it then stops at the first frame."""
+    return importlib.util.find_spec("lerobot.sim") is not None
 
 
 def _features_map() -> dict[str, str]:
@@ -57,7 +69,10 @@ def _features_map() -> dict[str, str]:
 class HapticTwinEnvConfig(EnvConfig):
     """The twin's tasks: `Jar-v0`, `Waffles-v0`, `Egg-v0` (or `Scenario-v0` with
     `scenario=PATH`). `obs_type`: "agent_pos" (state, environment state, tactile) or
-    "pixels_agent_pos" (and the cameras, `observation_width` x `observation_height`)."""
+    "pixels_agent_pos" (and the cameras, `observation_width` x `observation_height`).
+    `video_camera`: with "agent_pos", the one camera added to the observation as
+    `pixels` for a LeRobot whose `lerobot-eval` records its videos from observations
+    (0.7; "auto": `top` there, none for 0.4, which records `env.render()`; "none": never)."""
 
     task: str | None = "Jar-v0"
     fps: int = 30
@@ -67,6 +82,7 @@ class HapticTwinEnvConfig(EnvConfig):
     render_mode: str = "rgb_array"
     reward: str = "tactile"
     scenario: str | None = None
+    video_camera: str = "auto"
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(12,)),
@@ -78,21 +94,36 @@ class HapticTwinEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=_features_map)
 
     def __post_init__(self):
+        if self.video_camera not in ("auto", "none", *CAMERAS):
+            raise ValueError(
+                f"video_camera = {self.video_camera!r}: allowed are auto, none, {', '.join(CAMERAS)}"
+            )
+        for c in self._cameras() or ():
+            self.features[f"pixels/{c}"] = PolicyFeature(
+                type=FeatureType.VISUAL,
+                shape=(self.observation_height, self.observation_width, 3),
+            )
+
+    def _cameras(self) -> tuple[str, ...] | None:
+        """The cameras the observation holds (None: no pixels)."""
         if self.obs_type in ("pixels_agent_pos", "all"):
-            for c in CAMERAS:
-                self.features[f"pixels/{c}"] = PolicyFeature(
-                    type=FeatureType.VISUAL,
-                    shape=(self.observation_height, self.observation_width, 3),
-                )
+            return CAMERAS
+        camera = self.video_camera
+        if camera == "auto":
+            camera = "top" if _videos_from_observations() else "none"
+        return None if camera == "none" else (camera,)
 
     @property
     def gym_kwargs(self) -> dict:
+        cameras = self._cameras()
         kw = {
-            "obs_type": self.obs_type,
+            "obs_type": "pixels_agent_pos" if cameras else self.obs_type,
             "image_size": (self.observation_width, self.observation_height),
             "render_mode": self.render_mode,
             "reward": self.reward,
         }
+        if cameras:
+            kw["cameras"] = cameras
         if self.scenario is not None:
             kw["scenario"] = self.scenario
         return kw
