@@ -36,6 +36,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 import gym_haptic_twin  # noqa: F401  (registers the gymnasium ids)
+from gym_haptic_twin import _internal
 
 CAMERAS = ("top", "wrist_left", "wrist_right")
 TACTILE = {
@@ -112,6 +113,16 @@ class HapticTwinEnvConfig(EnvConfig):
         if camera == "auto":
             camera = "top" if _videos_from_observations() else "none"
         return None if camera == "none" else (camera,)
+
+    def sim_settings(self) -> dict:
+        """LeRobot 0.7's description of the simulator (0.4 never asks): actions are
+        absolute joint targets ("position", not the base class's "delta"), named as
+        the dataset names `observation.state` and `action`."""
+        settings = super().sim_settings()
+        names = tuple(f"{j}.pos" for j in _internal.JOINT_NAMES)
+        settings.update(control_mode="position", semantics=f"{self.type}-position-v1",
+                        state_names=names, action_names=names)
+        return settings
 
     @property
     def gym_kwargs(self) -> dict:
