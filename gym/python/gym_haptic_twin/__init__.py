@@ -11,10 +11,21 @@ num_envs=N)` gives `HapticTwinVectorEnv` (the envs ticked in parallel in Rust).
 This module only
 registers; the environment is `gym_haptic_twin.env.HapticTwinEnv`, trained
 checkpoints `gym_haptic_twin.policy` (`FlowPolicy`, `ChunkedPolicy`), the LeRobot
-plugin `gym_haptic_twin.lerobot` (imported only when LeRobot is there).
+plugin `gym_haptic_twin.lerobot_plugin` (imported only when LeRobot is there).
 """
 
+import os
+from pathlib import Path
+
 import gymnasium as gym
+
+# a wheel carries the twin's assets and shipped scenarios (scripts/build-wheel); the
+# Rust core reads these variables (unless the user set them), a checkout's editable
+# install has no data/ and finds the checkout's folders
+_DATA = Path(__file__).parent / "data"
+for _var, _dir in (("HAPTIC_TWIN_ASSETS", "assets"), ("HAPTIC_TWIN_SCENARIOS", "scenarios")):
+    if (_DATA / _dir).is_dir():
+        os.environ.setdefault(_var, str(_DATA / _dir))
 
 from .env import HapticTwinEnv, make_env
 from .policy import ChunkedPolicy, FlowPolicy
