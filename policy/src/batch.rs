@@ -53,6 +53,18 @@ impl Batch {
         self.len() == 0
     }
 
+    /// Samples `start..start + len` (views of the same storage; errors: a range past
+    /// the end). The training step splits a batch into such shards.
+    pub fn narrow(&self, start: usize, len: usize) -> Result<Self> {
+        let n = |t: &Tensor| t.narrow(0, start, len);
+        Ok(Self {
+            obs: self.obs.narrow(start, len)?,
+            actions: n(&self.actions)?,
+            dof_mask: n(&self.dof_mask)?,
+            step_mask: self.step_mask.as_ref().map(n).transpose()?,
+        })
+    }
+
     /// The same batch with other target chunks `[B, K, action_dim]` (e.g. blended
     /// distillation targets).
     pub fn with_actions(&self, actions: Tensor) -> Result<Self> {
@@ -305,6 +317,19 @@ impl Batch {
 }
 
 impl ObsTensors {
+    /// Samples `start..start + len` (views of the same storage).
+    pub fn narrow(&self, start: usize, len: usize) -> Result<Self> {
+        let n = |t: &Tensor| t.narrow(0, start, len);
+        Ok(Self {
+            state: n(&self.state)?,
+            object_pose: self.object_pose.as_ref().map(n).transpose()?,
+            images: self.images.as_ref().map(n).transpose()?,
+            tactile: self.tactile.as_ref().map(n).transpose()?,
+            task: n(&self.task)?,
+            reward_score: self.reward_score.as_ref().map(n).transpose()?,
+        })
+    }
+
     /// Samples in the batch.
     pub fn len(&self) -> usize {
         self.task.dims().first().copied().unwrap_or(0)

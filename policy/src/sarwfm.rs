@@ -285,7 +285,12 @@ pub fn sample_weights(
 /// `L_rwfm = Σ_i w_i L_i / Σ_i w_i` (Alg. 1 line 12), a scalar tensor, for
 /// per-sample losses `[B]` and weights (`B` values, > 0).
 pub fn weighted_loss(per_sample: &Tensor, weights: &[f32]) -> Result<Tensor> {
-    let b = per_sample.dim(0)?;
+    check_weights(weights, per_sample.dim(0)?)?;
+    weighted_loss_part(per_sample, weights, weight_sum(weights))
+}
+
+/// Errors unless there are `b` weights, each finite and > 0.
+pub(crate) fn check_weights(weights: &[f32], b: usize) -> Result<()> {
     if weights.len() != b {
         return Err(PolicyError::bad_input(
             "weights",
@@ -298,8 +303,22 @@ pub fn weighted_loss(per_sample: &Tensor, weights: &[f32]) -> Result<Tensor> {
             "must be finite and > 0",
         ));
     }
-    let w = Tensor::from_slice(weights, b, per_sample.device())?;
-    let sum_w: f64 = weights.iter().map(|&x| f64::from(x)).sum();
+    Ok(())
+}
+
+/// `Σ_i w_i` in f64, the denominator of [`weighted_loss`].
+pub(crate) fn weight_sum(weights: &[f32]) -> f64 {
+    weights.iter().map(|&x| f64::from(x)).sum()
+}
+
+/// `Σ_{i ∈ part} w_i L_i / sum_w`: one shard's share of [`weighted_loss`], whose
+/// shares over a split of the batch add up to it (`sum_w` of the whole batch).
+pub(crate) fn weighted_loss_part(
+    per_sample: &Tensor,
+    weights: &[f32],
+    sum_w: f64,
+) -> Result<Tensor> {
+    let w = Tensor::from_slice(weights, per_sample.dim(0)?, per_sample.device())?;
     Ok(((per_sample * w)?.sum_all()? / sum_w)?)
 }
 

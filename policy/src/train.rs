@@ -28,15 +28,19 @@ use candle_core::{DType, Tensor};
 
 use crate::batch::Batch;
 use crate::checkpoint::{self, CheckpointPaths, TrainState};
-use crate::distill::{AlphaD, blend_targets, token_loss};
+use crate::distill::{AlphaD, blend_targets};
 use crate::error::{PolicyError, Result};
-use crate::flow_matching::{draw_flow, masked_per_sample_loss};
+use crate::flow_matching::{FlowDraw, draw_flow};
 use crate::model::FlowModel;
 use crate::optim::AdamW;
 use crate::params::ParamStore;
-use crate::sarwfm::{Anchor, RewardScores, SampleWeights, sample_weights, weighted_loss};
+use crate::sarwfm::{
+    Anchor, RewardScores, SampleWeights, check_weights, sample_weights, weighted_loss,
+};
 pub use crate::train_config::TrainConfig;
 use haptic_common::SeededRng;
+
+mod shard;
 
 /// What one step did (one CSV row of [`crate::LossCsv`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +83,8 @@ pub struct Trainer {
     anchor: Option<(Anchor, BTreeMap<String, Tensor>)>,
     /// The weights' moving average (when `cfg.ema_decay > 0`), by name.
     ema: Option<BTreeMap<String, Tensor>>,
+    /// Shards a step splits its batch into (see [`shard`]).
+    shards: usize,
 }
 
 impl Trainer {
@@ -115,6 +121,7 @@ impl Trainer {
             cfg,
             anchor: None,
             ema,
+            shards: shard::DEFAULT_SHARDS,
         })
     }
 
@@ -199,36 +206,88 @@ impl Trainer {
         &self.cfg
     }
 
-    /// Masked per-sample losses `L_i` `[B]` with fresh noise and times from `rng`.
-    fn per_sample_loss(&self, batch: &Batch, rng: &mut SeededRng) -> Result<Tensor> {
-        let cfg = self.model.config();
-        let draw = draw_flow(
+    /// Noise and flow times for `b` samples from `rng`.
+    fn draw(&self, b: usize, rng: &mut SeededRng) -> Result<FlowDraw> {
+        draw_flow(
             rng,
-            batch.len(),
-            cfg.chunk_values(),
+            b,
+            self.model.config().chunk_values(),
             self.cfg.time_sampling,
             self.model.device(),
-        )?;
-        let mut ell = self.model.fm_loss_elements(batch, &draw.noise, &draw.t)?;
-        if self.cfg.gripper_loss_weight != 1.0 {
-            let w: Vec<f32> = (0..cfg.action_dim)
-                .map(|j| {
-                    if j % cfg.arm_dof == cfg.arm_dof - 1 {
-                        self.cfg.gripper_loss_weight as f32
-                    } else {
-                        1.0
-                    }
-                })
-                .collect();
-            let w = Tensor::from_slice(&w, (1, 1, cfg.action_dim), self.model.device())?;
-            ell = ell.broadcast_mul(&w)?;
-        }
-        masked_per_sample_loss(
-            &ell,
-            &batch.dof_mask,
-            batch.step_mask.as_ref(),
-            self.cfg.rwfm.eps,
         )
+    }
+
+    /// Masked per-sample losses `L_i` `[B]` with fresh noise and times from `rng`.
+    fn per_sample_loss(&self, batch: &Batch, rng: &mut SeededRng) -> Result<Tensor> {
+        let draw = self.draw(batch.len(), rng)?;
+        shard::per_sample_loss(&self.model, &self.cfg, batch, &draw.noise, &draw.t)
+    }
+
+    /// Sets how many shards a step splits its batch into (default 2; 1 = one pass
+    /// over the whole batch). For tests and A/B timings; not saved.
+    #[doc(hidden)]
+    pub fn set_batch_shards(&mut self, shards: usize) {
+        self.shards = shards.max(1);
+    }
+
+    /// The gradients the next plain or weighted step (`weights` as for
+    /// [`Self::train_step`], `teacher_tokens` as for [`Self::distill_token_step`],
+    /// anchor term included) would take, by parameter name, over `shards` shards;
+    /// nothing changes. For the sharding's tests.
+    #[doc(hidden)]
+    pub fn step_gradients(
+        &self,
+        batch: &Batch,
+        weights: Option<&[f32]>,
+        teacher_tokens: Option<&Tensor>,
+        shards: usize,
+    ) -> Result<BTreeMap<String, Tensor>> {
+        let ones = vec![1.0f32; batch.len()];
+        let w = weights.unwrap_or(&ones);
+        let mut rng = self.rng.clone();
+        let (g, _) = self.gradients(batch, w, teacher_tokens, &mut rng, shards)?;
+        let mut out = BTreeMap::new();
+        for (name, var) in self.params.vars() {
+            if let Some(t) = g.grads.get(var.as_tensor()) {
+                out.insert(name, t.clone());
+            }
+        }
+        Ok(out)
+    }
+
+    /// The step's gradients from a fresh draw of `rng`, and the anchor's
+    /// `(L_anchor, λ)` when one is set.
+    fn gradients(
+        &self,
+        batch: &Batch,
+        w: &[f32],
+        teacher_tokens: Option<&Tensor>,
+        rng: &mut SeededRng,
+        shards: usize,
+    ) -> Result<(shard::StepGradients, Option<(Tensor, f64)>)> {
+        if batch.is_empty() {
+            return Err(PolicyError::bad_input("batch", "no sample"));
+        }
+        check_weights(w, batch.len())?;
+        let draw = self.draw(batch.len(), rng)?;
+        let anchor = match &self.anchor {
+            Some((a, _)) => Some((a.loss()?, self.cfg.rwfm.lambda_at(self.opt.step_count()))),
+            None => None,
+        };
+        let term = anchor
+            .as_ref()
+            .map(|(la, lambda)| la * *lambda)
+            .transpose()?;
+        let inputs = shard::StepInputs {
+            model: &self.model,
+            cfg: &self.cfg,
+            batch,
+            draw: &draw,
+            weights: w,
+            anchor_term: term.as_ref(),
+            teacher_tokens,
+        };
+        Ok((shard::gradients(&inputs, shards)?, anchor))
     }
 
     /// One optimizer step on `L = Σ w_i L_i / Σ w_i (+ λ_anchor(step) · L_anchor)`.
@@ -251,9 +310,7 @@ impl Trainer {
         alpha: f64,
         teacher_tokens: Option<&Tensor>,
     ) -> Result<StepStats> {
-        let step = self.opt.step_count();
         let mut rng = self.rng.clone();
-        let per = self.per_sample_loss(batch, &mut rng)?;
         let ones;
         let w = match weights {
             Some(w) => w,
@@ -262,26 +319,21 @@ impl Trainer {
                 &ones
             }
         };
+        let (g, anchor) = self.gradients(batch, w, teacher_tokens, &mut rng, self.shards)?;
+        let info = self.opt.step(&g.grads)?;
+        self.update_ema(self.opt.step_count())?;
+        self.rng = rng;
+        let per = g.per;
+        let l_token = g.token;
         let l_w = weighted_loss(&per, w)?;
-        let (total, l_anchor, lambda) = match &self.anchor {
-            Some((a, _)) => {
-                let lambda = self.cfg.rwfm.lambda_at(step);
-                let la = a.loss()?;
-                (((&l_w + (&la * lambda)?)?), Some(la), lambda)
-            }
+        let (total, l_anchor, lambda) = match anchor {
+            Some((la, lambda)) => (((&l_w + (&la * lambda)?)?), Some(la), lambda),
             None => (l_w.clone(), None, 0.0),
         };
-        let l_token = teacher_tokens
-            .map(|t| token_loss(&self.model, &batch.obs, t))
-            .transpose()?;
         let total = match &l_token {
             Some(l) => (total + l)?,
             None => total,
         };
-        let grads = total.backward()?;
-        let info = self.opt.step(&grads)?;
-        self.update_ema(self.opt.step_count())?;
-        self.rng = rng;
         let scalar = |t: &Tensor| -> Result<f32> { Ok(t.to_scalar::<f32>()?) };
         Ok(StepStats {
             step: self.opt.step_count(),

@@ -16,3 +16,4 @@ mod fuzz;
 mod kernels;
 mod overfit;
 mod recipe;
+mod sharding;
