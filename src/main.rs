@@ -279,6 +279,8 @@ enum SceneAction {
 fn main() -> ExitCode {
     // SAFETY: the first statement of `main`: no other thread exists yet.
     unsafe { haptic_sim::camera::prefer_unthreaded_rasterizer() };
+    // SAFETY: as above, still before any other thread.
+    unsafe { haptic_policy::prefer_unpooled_elementwise() };
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,

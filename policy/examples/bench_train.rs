@@ -1,8 +1,15 @@
 //! Optimizer steps per second of the default state models at batch 64 (synthetic
-//! observations and chunks: the cost does not depend on the values), with the time of
-//! one step split into forward (loss), backward and the AdamW update.
+//! observations and chunks: the cost does not depend on the values): `Trainer`'s
+//! plain flow-matching step (loss, backward and AdamW), as `train` runs it, the batch
+//! split into its shards (data parallelism over the batch, `train/shard.rs`).
 //!
 //! `cargo run --release -p haptic-policy --example bench_train [-- STEPS [BATCH]]`
+//!
+//! Like the `haptic-twin` binary it sets `CANDLE_NUM_THREADS=1` unless set
+//! ([`haptic_policy::prefer_unpooled_elementwise`]).
+//!
+//! `BENCH_SHARDS=1` times the step unsplit (the step before the sharding), any other
+//! count that many shards; unset, the trainer's default (2).
 //!
 //! Runs on mimalloc, as the `haptic-twin` binary does: candle allocates a buffer for
 //! every tensor op, and glibc's malloc handed the large ones back to the kernel and
@@ -12,16 +19,17 @@ use std::time::Instant;
 
 use candle_core::Device;
 use haptic_policy::bench::synthetic_observation;
-use haptic_policy::flow_matching::{TimeSampling, draw_flow, masked_per_sample_loss};
 use haptic_policy::{
-    AdamW, AdamWConfig, Batch, FlowModel, ModelConfig, ObsMode, PolicyKind, Result, Sample,
-    SeededRng,
+    Batch, FlowModel, ModelConfig, ObsMode, ParamStore, PolicyKind, Result, Sample, TrainConfig,
+    Trainer,
 };
 
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> Result<()> {
+    // SAFETY: the first statement of `main`: no other thread exists yet.
+    unsafe { haptic_policy::prefer_unpooled_elementwise() };
     let arg = |i: usize, default: usize| {
         std::env::args()
             .nth(i)
@@ -29,6 +37,9 @@ fn main() -> Result<()> {
             .unwrap_or(default)
     };
     let (steps, b) = (arg(1, 20), arg(2, 64));
+    let shards: Option<usize> = std::env::var("BENCH_SHARDS")
+        .ok()
+        .and_then(|s| s.parse().ok());
     // the student has the baseline's architecture: its step (Stage 3) costs the same
     for kind in [
         PolicyKind::Baseline,
@@ -37,7 +48,6 @@ fn main() -> Result<()> {
     ] {
         let cfg = ModelConfig::so101(kind, ObsMode::State);
         let (model, params) = FlowModel::init(&cfg, 0)?;
-        let mut opt = AdamW::new(&params, AdamWConfig::default())?;
         let obs = synthetic_observation(&cfg);
         let samples: Vec<Sample> = (0..b)
             .map(|_| Sample {
@@ -48,41 +58,41 @@ fn main() -> Result<()> {
             })
             .collect();
         let batch = Batch::from_samples(&samples, &cfg, &Device::Cpu)?;
-        let mut rng = SeededRng::new(0);
-        let (mut fwd, mut bwd, mut upd) = (0.0, 0.0, 0.0);
+        let n_params = params.num_params();
+        let mut trainer = Trainer::new(model, params, TrainConfig::default())?;
+        if let Some(s) = shards {
+            trainer.set_batch_shards(s);
+        }
+        let mut total = 0.0;
         for i in 0..steps + 2 {
             let t0 = Instant::now();
-            let d = draw_flow(
-                &mut rng,
-                b,
-                cfg.chunk_values(),
-                TimeSampling::default(),
-                &Device::Cpu,
-            )?;
-            let ell = model.fm_loss_elements(&batch, &d.noise, &d.t)?;
-            let loss = masked_per_sample_loss(&ell, &batch.dof_mask, None, 1e-8)?.mean_all()?;
-            let t1 = Instant::now();
-            let grads = loss.backward()?;
-            let t2 = Instant::now();
-            opt.step(&grads)?;
-            let t3 = Instant::now();
+            trainer.train_step(&batch, None)?;
             if i >= 2 {
-                fwd += (t1 - t0).as_secs_f64();
-                bwd += (t2 - t1).as_secs_f64();
-                upd += (t3 - t2).as_secs_f64();
+                total += t0.elapsed().as_secs_f64();
             }
         }
-        let n = steps as f64;
-        let step = (fwd + bwd + upd) / n;
+        let step = total / steps as f64;
+        let split = shards.map_or("default".into(), |s| s.to_string());
         println!(
-            "{kind:?}/State, batch {b}: {} parameters, {:.1} steps/s ({:.1} ms a step: forward {:.1}, backward {:.1}, AdamW {:.1})",
-            params.num_params(),
+            "{kind:?}/State, batch {b}: {n_params} parameters, {:.1} steps/s ({:.1} ms a step: loss, backward and AdamW; batch shards {split}; weights {:016x})",
             1.0 / step,
             1e3 * step,
-            1e3 * fwd / n,
-            1e3 * bwd / n,
-            1e3 * upd / n
+            digest(trainer.params())?,
         );
     }
     Ok(())
+}
+
+/// FNV-1a over every weight's bits, by name: the same digest on any thread count
+/// means the same training.
+fn digest(params: &ParamStore) -> Result<u64> {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for (name, var) in params.vars() {
+        let bytes = name.bytes().map(u64::from);
+        let bits = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        for x in bytes.chain(bits.iter().map(|x| u64::from(x.to_bits()))) {
+            h = (h ^ x).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    Ok(h)
 }

@@ -63,5 +63,5 @@ pub use params::ParamStore;
 pub use policy::{HoldPolicy, Policy};
 pub use rtc::ChunkPrefix;
 pub use sarwfm::{RewardScores, RwfmConfig, SampleWeights};
-pub use train::{StepStats, Trainer};
+pub use train::{StepStats, Trainer, prefer_unpooled_elementwise};
 pub use train_config::TrainConfig;

@@ -41,6 +41,7 @@ pub use crate::train_config::TrainConfig;
 use haptic_common::SeededRng;
 
 mod shard;
+pub use shard::prefer_unpooled_elementwise;
 
 /// What one step did (one CSV row of [`crate::LossCsv`]).
 #[derive(Debug, Clone, PartialEq)]

@@ -12,15 +12,26 @@
 //! threads. They are not those of one unsplit pass: a weight's gradient is a sum over
 //! all the batch's rows, which the split computes as two partial sums added.
 //!
+//! Threads: with at least as many rayon threads as shards, each shard runs on a pool
+//! of its own (`threads / shards` threads, made once and kept), so the kernels' and
+//! gemm's splits stay inside their shard; with fewer, the shards run one after the
+//! other on the caller's pool. Candle's own pool for element-wise ops, one for the
+//! whole process, would make the shards queue for it:
+//! [`prefer_unpooled_elementwise`] turns it off.
+//!
 //! The shards' losses add up to the step's loss: shard `s` minimises
 //! `Σ_{i∈s} w_i L_i / Σ_{all} w_i`, plus the token loss of its samples (a mean)
 //! scaled by its share of the batch, and shard 0 alone carries the anchor term
 //! `λ · L_anchor`, which depends on the weights only. Nothing in the model mixes
 //! samples: every layer norm, softmax and convolution is per sample or per token.
 
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, PoisonError};
+
 use candle_core::Tensor;
 use candle_core::backprop::GradStore;
 use rayon::prelude::*;
+use rayon::{ThreadPool, ThreadPoolBuilder};
 
 use crate::batch::Batch;
 use crate::distill::token_loss;
@@ -29,6 +40,30 @@ use crate::flow_matching::{FlowDraw, masked_per_sample_loss};
 use crate::model::FlowModel;
 use crate::sarwfm::{weight_sum, weighted_loss_part};
 use crate::train_config::TrainConfig;
+
+/// The environment variable that sizes candle's pool for element-wise ops.
+const CANDLE_THREADS_VAR: &str = "CANDLE_NUM_THREADS";
+
+/// Makes candle run its element-wise ops (and the backward pass's gradient sums) in
+/// the calling thread (`CANDLE_NUM_THREADS=1`) unless the user set the variable.
+/// By default candle hands every op on 64 Ki elements or more to a pool of one
+/// spinning worker per further core, one op at a time for the whole process: the
+/// two shards of a step then queue for it while its worker spins on a core they
+/// need. On the 2-core machine, two threads, batch 64, the Baseline's step took 58
+/// ms with the pool and 25 ms without (40 and 30 ms unsharded); one thread has no
+/// pool either way.
+///
+/// # Safety
+///
+/// Writes the process environment, which C code (libc) reads unsynchronised, and
+/// candle reads it once, at its first large op: call it before any other thread
+/// starts, e.g. as the first statement of `main`.
+pub unsafe fn prefer_unpooled_elementwise() {
+    if std::env::var_os(CANDLE_THREADS_VAR).is_none() {
+        // SAFETY: the caller guarantees that no other thread runs yet.
+        unsafe { std::env::set_var(CANDLE_THREADS_VAR, "1") };
+    }
+}
 
 /// Shards of a training batch (two: one per core of the machines this runs on).
 pub(crate) const DEFAULT_SHARDS: usize = 2;
@@ -103,6 +138,30 @@ pub(crate) fn per_sample_loss(
     )
 }
 
+/// Thread pools for `shards` shards of `threads` threads each, made once per pair
+/// and kept.
+fn shard_pools(shards: usize, threads: usize) -> Result<Arc<Vec<ThreadPool>>> {
+    /// Pools by (shards, threads per shard).
+    type Pools = BTreeMap<(usize, usize), Arc<Vec<ThreadPool>>>;
+    static POOLS: Mutex<Pools> = Mutex::new(BTreeMap::new());
+    let mut pools = POOLS.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some(p) = pools.get(&(shards, threads)) {
+        return Ok(p.clone());
+    }
+    let made = (0..shards)
+        .map(|i| {
+            ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(move |t| format!("shard{i}-{t}"))
+                .build()
+                .map_err(|e| PolicyError::bad_input("shard thread pool", e.to_string()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let made = Arc::new(made);
+    pools.insert((shards, threads), made.clone());
+    Ok(made)
+}
+
 /// One shard's backward pass: its gradients, its per-sample losses and its piece
 /// of the token loss.
 type ShardOut = (GradStore, Tensor, Option<Tensor>);
@@ -145,14 +204,18 @@ pub(crate) fn gradients(inp: &StepInputs<'_>, shards: usize) -> Result<StepGradi
         }
         Ok((loss.backward()?, per.detach(), token.map(|l| l.detach())))
     };
-    let parts: Vec<ShardOut> = if ranges.len() == 1 {
-        vec![run((0, &ranges[0]))?]
+    let threads = rayon::current_num_threads();
+    let parts: Vec<ShardOut> = if ranges.len() == 1 || threads < ranges.len() {
+        ranges.iter().enumerate().map(run).collect::<Result<_>>()?
     } else {
+        // each shard on its own pool: the kernels' and gemm's splits over the
+        // threads stay inside their shard instead of stealing the other's
+        let pools = shard_pools(ranges.len(), threads / ranges.len())?;
         ranges
             .par_iter()
             .enumerate()
-            .map(run)
-            .collect::<Result<Vec<_>>>()?
+            .map(|(i, r)| pools[i].install(|| run((i, r))))
+            .collect::<Result<_>>()?
     };
     let mut parts = parts.into_iter();
     let (mut grads, per0, mut token) = parts
