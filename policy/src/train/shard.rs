@@ -15,7 +15,8 @@
 //! Threads: with at least as many rayon threads as shards, each shard runs on a pool
 //! of its own (`threads / shards` threads, made once and kept), so the kernels' and
 //! gemm's splits stay inside their shard; with fewer, the shards run one after the
-//! other on the caller's pool. Candle's own pool for element-wise ops, one for the
+//! other on a pool as large as the caller's (a rayon worker starts a kernel's split
+//! at once; a thread outside the pool hands each one over and waits, per op). Candle's own pool for element-wise ops, one for the
 //! whole process, would make the shards queue for it:
 //! [`prefer_unpooled_elementwise`] turns it off.
 //!
@@ -206,7 +207,10 @@ pub(crate) fn gradients(inp: &StepInputs<'_>, shards: usize) -> Result<StepGradi
     };
     let threads = rayon::current_num_threads();
     let parts: Vec<ShardOut> = if ranges.len() == 1 || threads < ranges.len() {
-        ranges.iter().enumerate().map(run).collect::<Result<_>>()?
+        // one after the other on a pool of the caller's size: inside it the kernels'
+        // splits start on its own workers, not handed over from outside per op
+        let pool = shard_pools(1, threads)?;
+        pool[0].install(|| ranges.iter().enumerate().map(run).collect::<Result<_>>())?
     } else {
         // each shard on its own pool: the kernels' and gemm's splits over the
         // threads stay inside their shard instead of stealing the other's
