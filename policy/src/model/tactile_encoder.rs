@@ -3,7 +3,18 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder};
 
+use super::kernels;
 use crate::observation::{TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS};
+
+/// `c`'s convolution of `x` as one fused op ([`kernels::conv2d`]; candle's backward
+/// pass of a convolution is a scalar transposed convolution).
+fn conv(c: &Conv2d, x: &Tensor) -> Result<Tensor> {
+    let cfg = c.config();
+    match c.bias() {
+        Some(b) => kernels::conv2d(x, c.weight(), b, cfg.padding, cfg.stride),
+        None => c.forward(x),
+    }
+}
 
 /// One pad's branch: `1 × 10 × 10` → conv 3×3 (8) → conv 3×3/2 (16, 5 × 5) →
 /// flatten (400) → linear (`tactile_dim / 2`), SiLU after each.
@@ -35,8 +46,8 @@ impl PadBranch {
 
     /// `[B, 1, 10, 10]` → `[B, out]`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let x = self.conv1.forward(x)?.silu()?;
-        let x = self.conv2.forward(&x)?.silu()?;
+        let x = kernels::silu(&conv(&self.conv1, x)?)?;
+        let x = kernels::silu(&conv(&self.conv2, &x)?)?;
         let b = x.dim(0)?;
         self.fc.forward(&x.reshape((b, ()))?)?.silu()
     }

@@ -189,6 +189,56 @@ fn silu_matches_candle_forward_and_backward() {
     );
 }
 
+/// The convolution (im2col and one product) against candle's `conv2d` plus the
+/// bias: the tactile encoder's two (1 → 8 at stride 1, 8 → 16 at stride 2, padding 1,
+/// 10 × 10 maps), one without padding on an odd, non-square input, and a 5 × 5
+/// kernel; the same bits on 1 and 3 threads.
+#[test]
+fn conv2d_matches_candle_forward_and_backward() {
+    let mut rng = SeededRng::new(21);
+    // (batch, in, out, h, w, k, padding, stride)
+    for (i, &(b, ci, co, h, w, k, p, s)) in [
+        (5, 1, 8, 10, 10, 3, 1, 1),
+        (5, 8, 16, 10, 10, 3, 1, 2),
+        (3, 2, 4, 7, 9, 3, 0, 2),
+        (2, 3, 5, 8, 6, 5, 2, 1),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let x = randn(&mut rng, &[b, ci, h, w], 1.0);
+        let wt = randn(&mut rng, &[co, ci, k, k], 0.4);
+        let bias = randn(&mut rng, &[co], 1.0);
+        check(
+            &format!("conv2d {i}"),
+            &[x.clone(), wt.clone(), bias.clone()],
+            |t| kernels::conv2d(&t[0], &t[1], &t[2], p, s),
+            |t| composed::conv2d(&t[0], &t[1], &t[2], p, s),
+            30 + i as u64,
+        );
+        let run = || {
+            let out =
+                kernels::conv2d(x.as_tensor(), wt.as_tensor(), bias.as_tensor(), p, s).unwrap();
+            let g = out.sqr().unwrap().sum_all().unwrap().backward().unwrap();
+            let mut v = vec![values(&out)];
+            for t in [x.as_tensor(), wt.as_tensor(), bias.as_tensor()] {
+                v.push(values(g.get(t).unwrap()));
+            }
+            v.into_iter()
+                .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        };
+        let on = |n: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+                .install(run)
+        };
+        assert!(on(1) == on(3), "conv2d {i}: 1 and 3 threads differ");
+    }
+}
+
 /// The hand-written gradients against central differences in f64 of the composed
 /// forward (independent of candle's autograd): `d/dε Σ out(x + ε e_i) · w`.
 #[test]

@@ -64,3 +64,11 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
 pub fn silu(x: &Tensor) -> Result<Tensor> {
     x.silu()
 }
+
+/// `x` `[B, Ci, H, W]` convolved with `w` `[Co, Ci, kh, kw]` (zero `padding`,
+/// `stride`) plus `b` `[Co]` per channel (candle-nn's `Conv2d`).
+pub fn conv2d(x: &Tensor, w: &Tensor, b: &Tensor, padding: usize, stride: usize) -> Result<Tensor> {
+    let co = b.dims1()?;
+    x.conv2d(w, padding, stride, 1, 1)?
+        .broadcast_add(&b.reshape((1, co, 1, 1))?)
+}

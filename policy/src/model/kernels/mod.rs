@@ -1,7 +1,7 @@
 //! Fused CPU kernels of the velocity network, each a candle custom op with a
 //! hand-written backward pass: layer norm with adaLN modulation, softmax attention
 //! over the chunk's tokens, linear layers over the tokens, gated residuals, broadcast
-//! adds (positions, contexts) and SiLU.
+//! adds (positions, contexts) and SiLU; and the tactile encoder's convolutions.
 //!
 //! Why: candle differentiates these as compositions of small ops. At batch 64 the
 //! backward pass spent a quarter of its time summing gradients over the broadcast
@@ -20,6 +20,7 @@
 mod attention;
 mod broadcast;
 pub mod composed;
+mod conv;
 mod layer_norm;
 mod linear;
 mod silu;
@@ -31,6 +32,7 @@ use candle_core::{CpuStorage, DType, Device, Layout, Storage, StorageRef, Tensor
 
 pub use attention::attention;
 pub use broadcast::{add_broadcast, gated_residual};
+pub use conv::conv2d;
 pub use layer_norm::layer_norm_modulate;
 pub use linear::linear;
 pub use silu::silu;
