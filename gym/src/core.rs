@@ -16,7 +16,7 @@ use haptic_tasks::scenario::Scenario;
 use haptic_tasks::units::{ArmRanges, servo_to_lerobot};
 
 use crate::reward::{OnlineReward, calibration_from_file, expert_calibration};
-use crate::views;
+use crate::views::{self, InfoValues, ObsValues};
 use crate::{runtime_error, value_error};
 
 /// The loop of one episode, movable to another thread while the GIL is released.
@@ -27,7 +27,7 @@ use crate::{runtime_error, value_error};
 /// `Episode::new`, and nothing here calls `Episode::record` or `set_tick_hook`, so
 /// neither is ever present; everything else in it (MuJoCo's model and data, the pads,
 /// the damage trackers) is plain owned data.
-pub(crate) struct Running(pub(crate) ClosedLoop);
+struct Running(ClosedLoop);
 
 // SAFETY: see the type's documentation: the episode never holds a camera rig or a tick
 // hook, the only members bound to a thread, and pyo3 hands out `&mut Core` to one
@@ -57,12 +57,12 @@ type Stepped<'py> = (Bound<'py, PyDict>, f64, bool, bool, Bound<'py, PyDict>);
 
 /// How an episode stands after a step.
 #[derive(Clone, Default)]
-pub(crate) struct Status {
-    pub(crate) terminated: bool,
-    pub(crate) truncated: bool,
-    pub(crate) success: bool,
-    pub(crate) failure: Option<FailureKind>,
-    pub(crate) reason: String,
+struct Status {
+    terminated: bool,
+    truncated: bool,
+    success: bool,
+    failure: Option<FailureKind>,
+    reason: String,
 }
 
 /// One scenario's episodes, stepped as eval's closed loop steps them.
@@ -384,7 +384,7 @@ impl Core {
         ))
     }
 
-    pub(crate) fn running(&self) -> PyResult<&Running> {
+    fn running(&self) -> PyResult<&Running> {
         self.run
             .as_ref()
             .ok_or_else(|| runtime_error("call reset() first"))
@@ -460,8 +460,25 @@ impl Core {
     }
 
     /// How the episode stands after the last step.
-    pub(crate) fn status(&self) -> &Status {
+    fn status(&self) -> &Status {
         &self.status
+    }
+
+    /// The episode's observation now.
+    fn observation_values(&self) -> PyResult<ObsValues> {
+        ObsValues::of(&self.running()?.0.ep)
+    }
+
+    /// The episode's info now (with the start's qpos digest when `at_reset`).
+    fn info_values(&self, at_reset: bool) -> PyResult<InfoValues> {
+        let s = &self.status;
+        Ok(InfoValues::of(
+            &self.running()?.0,
+            s.success,
+            s.failure,
+            &s.reason,
+            at_reset,
+        ))
     }
 }
 

@@ -1,4 +1,4 @@
-//! What Python sees of a [`Core`]'s episode: its observation (the dataset's features
+//! What Python sees of an env's episode (`core::Core`'s): its observation (the dataset's features
 //! less `observation.`: `agent_pos`, `environment_state`, `tactile`, `tactile_load`,
 //! `tactile_force`, `tactile_120hz`) and its info dict, for one env, or stacked for a
 //! vector env: one `(N, ...)` array per observation key, and the infos merged the way
@@ -14,7 +14,9 @@ use haptic_policy::observation::{
     BIMANUAL_DOF, ENV_STATE_DIM, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS, TactileMaps,
 };
 
-use crate::core::Core;
+use haptic_eval::runner::{ClosedLoop, FailureKind};
+use haptic_tasks::episode::Episode;
+
 use crate::runtime_error;
 
 const PADS: [usize; 3] = [TACTILE_PADS, TAXEL_ROWS, TAXEL_COLS];
@@ -48,10 +50,9 @@ pub(crate) struct InfoValues {
     start_qpos_digest: Option<String>,
 }
 
-impl Core {
-    /// The episode's observation now.
-    pub(crate) fn observation_values(&self) -> PyResult<ObsValues> {
-        let ep = &self.running()?.0.ep;
+impl ObsValues {
+    /// `ep`'s observation now.
+    pub(crate) fn of(ep: &Episode) -> PyResult<Self> {
         let (tactile, tactile_load) = ep.tactile_maps();
         Ok(ObsValues {
             agent_pos: ep.joint_state().map_err(runtime_error)?,
@@ -62,22 +63,29 @@ impl Core {
             tactile_120hz: ep.tactile_120hz(),
         })
     }
+}
 
-    /// The episode's info now (with the start's qpos digest when `at_reset`).
-    pub(crate) fn info_values(&self, at_reset: bool) -> PyResult<InfoValues> {
-        let cl = &self.running()?.0;
+impl InfoValues {
+    /// The info of `cl`'s episode now, which stands at `success` / `failure` /
+    /// `reason` (with the start's qpos digest when `at_reset`).
+    pub(crate) fn of(
+        cl: &ClosedLoop,
+        success: bool,
+        failure: Option<FailureKind>,
+        reason: &str,
+        at_reset: bool,
+    ) -> Self {
         let ep = &cl.ep;
-        let s = self.status();
         let name = &ep.scenario.task.object;
         let state = ep
             .damage
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, t)| t.state().clone());
-        Ok(InfoValues {
-            is_success: s.success,
-            failure: s.failure.map(|f| f.name()),
-            reason: s.reason.clone(),
+        InfoValues {
+            is_success: success,
+            failure: failure.map(|f| f.name()),
+            reason: reason.to_string(),
             peak_force_n: ep.peak_force_n,
             pad_force_n: ep.pad_forces(),
             damage: state.as_ref().map_or(0.0, |s| s.damage),
@@ -91,7 +99,7 @@ impl Core {
             seed: ep.seed,
             qpos_digest: format!("{:016x}", ep.qpos_digest()),
             start_qpos_digest: at_reset.then(|| format!("{:016x}", ep.qpos_now_digest())),
-        })
+        }
     }
 }
 
