@@ -1,7 +1,8 @@
 //! One part of a Baseline/State optimizer step at batch 64, repeated, for a sampling
 //! profiler (`perf record`): `forward` builds the loss N times, `backward` runs the
 //! backward pass N times over one loss's graph (candle keeps the graph, so the same
-//! pass repeats), `step` does whole steps as `bench_train` does. Prints the minimum
+//! pass repeats), `step` does whole unsharded steps (the loss, backward and AdamW by
+//! hand, as `bench_train` did before the batch was sharded). Prints the minimum
 //! and median ms (the minimum is the steadier figure on a shared machine).
 //!
 //! `RAYON_NUM_THREADS=1 perf record -o backward.data cargo run --release -p
@@ -21,6 +22,8 @@ use haptic_policy::{
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> Result<()> {
+    // SAFETY: the first statement of `main`: no other thread exists yet.
+    unsafe { haptic_policy::prefer_unpooled_elementwise() };
     let part = std::env::args().nth(1).unwrap_or_else(|| "step".into());
     let n: usize = std::env::args()
         .nth(2)
