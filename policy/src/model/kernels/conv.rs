@@ -79,6 +79,27 @@ impl Conv {
         })
     }
 
+    /// Calls `f(c, i)` for each tap of output position `pos` that falls inside the
+    /// input: `c` the tap's index in the patch row (`(ci · kh + ky) · kw + kx`), `i` the
+    /// input value's index in the sample (`(ci · H + iy) · W + ix`), in that order.
+    fn taps(&self, d: Dims, pos: usize, mut f: impl FnMut(usize, usize)) {
+        let (oy, ox) = (pos / d.wo, pos % d.wo);
+        for ci in 0..d.ci {
+            for ky in 0..d.kh {
+                let iy = (oy * self.stride + ky).wrapping_sub(self.padding);
+                if iy >= d.h {
+                    continue;
+                }
+                for kx in 0..d.kw {
+                    let ix = (ox * self.stride + kx).wrapping_sub(self.padding);
+                    if ix < d.w {
+                        f((ci * d.kh + ky) * d.kw + kx, (ci * d.h + iy) * d.w + ix);
+                    }
+                }
+            }
+        }
+    }
+
     /// The patches of `x` as rows `[B · Ho · Wo, Ci · kh · kw]` (zeros where a patch
     /// reaches into the padding).
     fn im2col(&self, d: Dims, x: &[f32]) -> Vec<f32> {
@@ -88,22 +109,7 @@ impl Conv {
             .zip(x.par_chunks(d.ci * d.h * d.w))
             .for_each(|(cols, x)| {
                 for (pos, row) in cols.chunks_exact_mut(pk).enumerate() {
-                    let (oy, ox) = (pos / d.wo, pos % d.wo);
-                    for ci in 0..d.ci {
-                        for ky in 0..d.kh {
-                            let iy = (oy * self.stride + ky).wrapping_sub(self.padding);
-                            if iy >= d.h {
-                                continue;
-                            }
-                            for kx in 0..d.kw {
-                                let ix = (ox * self.stride + kx).wrapping_sub(self.padding);
-                                if ix < d.w {
-                                    row[(ci * d.kh + ky) * d.kw + kx] =
-                                        x[(ci * d.h + iy) * d.w + ix];
-                                }
-                            }
-                        }
-                    }
+                    self.taps(d, pos, |c, i| row[c] = x[i]);
                 }
             });
         cols
@@ -196,22 +202,7 @@ impl CustomOp3 for Conv {
             .zip(dc.par_chunks(np * pk))
             .for_each(|(dx, dc)| {
                 for (pos, row) in dc.chunks_exact(pk).enumerate() {
-                    let (oy, ox) = (pos / d.wo, pos % d.wo);
-                    for ci in 0..d.ci {
-                        for ky in 0..d.kh {
-                            let iy = (oy * self.stride + ky).wrapping_sub(self.padding);
-                            if iy >= d.h {
-                                continue;
-                            }
-                            for kx in 0..d.kw {
-                                let ix = (ox * self.stride + kx).wrapping_sub(self.padding);
-                                if ix < d.w {
-                                    dx[(ci * d.h + iy) * d.w + ix] +=
-                                        row[(ci * d.kh + ky) * d.kw + kx];
-                                }
-                            }
-                        }
-                    }
+                    self.taps(d, pos, |c, i| dx[i] += row[c]);
                 }
             });
         Ok((
