@@ -202,6 +202,8 @@ fn conv2d_matches_candle_forward_and_backward() {
         (5, 8, 16, 10, 10, 3, 1, 2),
         (3, 2, 4, 7, 9, 3, 0, 2),
         (2, 3, 5, 8, 6, 5, 2, 1),
+        // every pass above the size from which the kernel splits its work over rayon
+        (64, 8, 16, 10, 10, 3, 1, 1),
     ]
     .iter()
     .enumerate()
@@ -316,10 +318,19 @@ fn fused_gradients_match_finite_differences() {
 }
 
 /// The kernels split the batch over rayon's threads; no value may depend on it.
+/// Batch 16 of the model's 50 tokens of 64 puts every pass, forward and backward,
+/// above the size from which a kernel hands work to rayon (32 Ki values); batch 1
+/// (an inference) below it, on the calling thread.
 #[test]
 fn fused_kernels_give_the_same_bits_on_any_number_of_threads() {
+    for b in [16, 1] {
+        same_bits_on_any_number_of_threads(b);
+    }
+}
+
+fn same_bits_on_any_number_of_threads(batch: usize) {
     let mut rng = SeededRng::new(13);
-    let (b, k, h, heads) = (9, 50, 16, 4);
+    let (b, k, h, heads) = (batch, 50, 64, 4);
     let x = randn(&mut rng, &[b, k, 3 * h], 1.0);
     let film = randn(&mut rng, &[b, 1, 3 * h], 0.5);
     let pos = randn(&mut rng, &[k, h], 1.0);
@@ -357,7 +368,10 @@ fn fused_kernels_give_the_same_bits_on_any_number_of_threads() {
         let many = on(threads);
         for (i, (a, b)) in one.iter().zip(&many).enumerate() {
             let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-            assert!(same, "output {i}: 1 and {threads} threads differ");
+            assert!(
+                same,
+                "batch {batch}, output {i}: 1 and {threads} threads differ"
+            );
         }
     }
 }

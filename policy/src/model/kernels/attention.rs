@@ -101,23 +101,26 @@ fn bmm(a: &CpuStorage, la: &Layout, b: &CpuStorage, lb: &Layout) -> Result<Vec<f
 
 /// `S ← softmax(S · scale)` row by row, `s` `[.., K]`.
 fn softmax_rows(s: &mut [f32], k: usize, scale: f32) {
-    s.par_chunks_mut(64 * k).for_each(|rows| {
-        simd(
-            #[inline(always)]
-            || {
-                for row in rows.chunks_exact_mut(k) {
-                    let m = max(row) * scale;
-                    for v in row.iter_mut() {
-                        *v = exp(*v * scale - m);
+    let pieces = super::min_pieces(s.len());
+    s.par_chunks_mut(64 * k)
+        .with_min_len(pieces)
+        .for_each(|rows| {
+            simd(
+                #[inline(always)]
+                || {
+                    for row in rows.chunks_exact_mut(k) {
+                        let m = max(row) * scale;
+                        for v in row.iter_mut() {
+                            *v = exp(*v * scale - m);
+                        }
+                        let den = sum(row);
+                        for v in row.iter_mut() {
+                            *v /= den;
+                        }
                     }
-                    let den = sum(row);
-                    for v in row.iter_mut() {
-                        *v /= den;
-                    }
-                }
-            },
-        )
-    });
+                },
+            )
+        });
 }
 
 /// One head's `[B, K, d]` result into its columns of a `[B, K, width]` buffer.
@@ -155,8 +158,10 @@ impl CustomOp1 for Attention {
             candle_core::bail!("attention: non-contiguous qkv");
         }
         let off = l.start_offset();
+        let pieces = super::min_pieces(dm.b * self.heads * dm.k * dm.k);
         let heads = (0..self.heads)
             .into_par_iter()
+            .with_min_len(pieces)
             .map(|n| {
                 let p = CpuStorage::F32(self.softmax(s, off, dm, n)?);
                 let v = dm.block(3 * dm.h, off, 2 * dm.h + n * dm.d, false);
@@ -195,8 +200,10 @@ impl CustomOp1 for Attention {
                 .lock()
                 .map_err(|_| candle_core::Error::Msg("attention: poisoned lock".into()))?;
             let (w, d, k, scale) = (3 * dm.h, dm.d, dm.k, dm.scale());
+            let pieces = super::min_pieces(dm.b * self.heads * dm.k * dm.k);
             let heads = (0..self.heads)
                 .into_par_iter()
+                .with_min_len(pieces)
                 .map(|n| {
                     let recomputed;
                     let p = match kept.as_ref().and_then(|p| p.get(n)) {
@@ -213,8 +220,10 @@ impl CustomOp1 for Attention {
                         CpuStorage::F32(v) => v,
                         _ => candle_core::bail!("attention: the softmax is not f32"),
                     };
+                    let pieces = super::min_pieces(ds.len());
                     ds.par_chunks_mut(64 * k)
                         .zip(pv.par_chunks(64 * k))
+                        .with_min_len(pieces)
                         .for_each(|(ds, p)| {
                             simd(
                                 #[inline(always)]

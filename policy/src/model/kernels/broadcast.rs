@@ -132,8 +132,10 @@ impl CustomOp2 for AddBroadcast {
         let (x, y) = (values(s1, l1)?, values(s2, l2)?);
         let mut out = x.to_vec();
         if bc.row > 0 {
+            let pieces = super::min_pieces(out.len());
             out.par_chunks_mut(ROWS * bc.row)
                 .enumerate()
+                .with_min_len(pieces)
                 .for_each(|(block, rows)| {
                     simd(
                         #[inline(always)]
@@ -209,9 +211,11 @@ impl CustomOp3 for GatedResidual {
         let (h, y, gate) = (values(s1, l1)?, values(s2, l2)?, values(s3, l3)?);
         let mut out = h.to_vec();
         if !out.is_empty() {
+            let pieces = super::min_pieces(out.len());
             out.par_chunks_mut(k * w)
                 .zip(y.par_chunks(k * w))
                 .zip(gate.par_chunks(w))
+                .with_min_len(pieces)
                 .for_each(|((out, y), gate)| {
                     simd(
                         #[inline(always)]
@@ -244,11 +248,13 @@ impl CustomOp3 for GatedResidual {
         if !dy.is_empty() {
             let (yv, gtv, gv) = (View::of(&y)?, View::of(&gate)?, View::of(&grad)?);
             let (ys, gates, g) = (yv.values()?, gtv.values()?, gv.values()?);
+            let pieces = super::min_pieces(dy.len());
             dy.par_chunks_mut(k * w)
                 .zip(dgate.par_chunks_mut(w))
                 .zip(ys.par_chunks(k * w))
                 .zip(gates.par_chunks(w))
                 .zip(g.par_chunks(k * w))
+                .with_min_len(pieces)
                 .for_each(|((((dy, dgate), y), gate), g)| {
                     simd(
                         #[inline(always)]

@@ -105,8 +105,10 @@ impl Conv {
     fn im2col(&self, d: Dims, x: &[f32]) -> Vec<f32> {
         let (pk, np) = (d.patch(), d.positions());
         let mut cols = vec![0f32; d.b * np * pk];
+        let pieces = super::min_pieces(cols.len());
         cols.par_chunks_mut(np * pk)
             .zip(x.par_chunks(d.ci * d.h * d.w))
+            .with_min_len(pieces)
             .for_each(|(cols, x)| {
                 for (pos, row) in cols.chunks_exact_mut(pk).enumerate() {
                     self.taps(d, pos, |c, i| row[c] = x[i]);
@@ -144,8 +146,10 @@ impl CustomOp3 for Conv {
         let bias = values(s3, l3)?;
         // [B, positions, Co] → [B, Co, positions], the bias added
         let mut out = vec![0f32; d.b * d.co * np];
+        let pieces = super::min_pieces(out.len());
         out.par_chunks_mut(d.co * np)
             .zip(y.par_chunks(np * d.co))
+            .with_min_len(pieces)
             .for_each(|(out, y)| {
                 for (c, (o, bc)) in out.chunks_exact_mut(np).zip(bias).enumerate() {
                     for (pos, v) in o.iter_mut().enumerate() {
@@ -176,8 +180,10 @@ impl CustomOp3 for Conv {
         // [B, Co, positions] → [B, positions, Co]
         let g = gv.values()?;
         let mut gr = vec![0f32; rows * d.co];
+        let pieces = super::min_pieces(gr.len());
         gr.par_chunks_mut(np * d.co)
             .zip(g.par_chunks(d.co * np))
+            .with_min_len(pieces)
             .for_each(|(gr, g)| {
                 for (c, gc) in g.chunks_exact(np).enumerate() {
                     for (pos, v) in gc.iter().enumerate() {
@@ -198,8 +204,10 @@ impl CustomOp3 for Conv {
         let dv = View::of(&dcols)?;
         let dc = dv.values()?;
         let mut dx = vec![0f32; d.b * d.ci * d.h * d.w];
+        let pieces = super::min_pieces(dx.len());
         dx.par_chunks_mut(d.ci * d.h * d.w)
             .zip(dc.par_chunks(np * pk))
+            .with_min_len(pieces)
             .for_each(|(dx, dc)| {
                 for (pos, row) in dc.chunks_exact(pk).enumerate() {
                     self.taps(d, pos, |c, i| dx[i] += row[c]);

@@ -80,10 +80,12 @@ impl CustomOp3 for LnModulate {
             return Ok((storage(out), l1.shape().clone()));
         }
         let eps = self.eps;
+        let pieces = super::min_pieces(out.len());
         out.par_chunks_mut(k * h)
             .zip(x.par_chunks(k * h))
             .zip(shift.par_chunks(h))
             .zip(scale.par_chunks(h))
+            .with_min_len(pieces)
             .for_each(|(((out, x), shift), scale)| {
                 simd(
                     #[inline(always)]
@@ -121,12 +123,14 @@ impl CustomOp3 for LnModulate {
         if !dx.is_empty() {
             let eps = self.eps;
             let inv_h = 1.0 / h as f32;
+            let pieces = super::min_pieces(dx.len());
             dx.par_chunks_mut(k * h)
                 .zip(dshift.par_chunks_mut(h))
                 .zip(dscale.par_chunks_mut(h))
                 .zip(xs.par_chunks(k * h))
                 .zip(g.par_chunks(k * h))
                 .zip(scale.par_chunks(h))
+                .with_min_len(pieces)
                 .for_each(|(((((dx, dshift), dscale), x), g), scale)| {
                     simd(
                         #[inline(always)]

@@ -65,18 +65,21 @@ impl CustomOp3 for Linear {
         };
         let bias = super::values(s3, l3)?;
         if out > 0 {
-            y.par_chunks_mut(64 * out).for_each(|rows| {
-                simd(
-                    #[inline(always)]
-                    || {
-                        for row in rows.chunks_exact_mut(out) {
-                            for (v, b) in row.iter_mut().zip(bias) {
-                                *v += b;
+            let pieces = super::min_pieces(y.len());
+            y.par_chunks_mut(64 * out)
+                .with_min_len(pieces)
+                .for_each(|rows| {
+                    simd(
+                        #[inline(always)]
+                        || {
+                            for row in rows.chunks_exact_mut(out) {
+                                for (v, b) in row.iter_mut().zip(bias) {
+                                    *v += b;
+                                }
                             }
-                        }
-                    },
-                )
-            });
+                        },
+                    )
+                });
         }
         Ok((CpuStorage::F32(y), shape))
     }

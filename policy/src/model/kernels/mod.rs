@@ -68,6 +68,24 @@ pub fn enabled() -> bool {
     ENABLED.load(Ordering::Relaxed)
 }
 
+/// The fewest `f32` values a kernel's pass hands to rayon: below, it runs on the
+/// calling thread. Handing work to the pool from outside it (the main thread of an
+/// inference) costs a wake-up of a worker and a sleep of the caller, tens of µs a
+/// call on this VM's two vCPUs, while one pass over 32 Ki values takes a few µs: a
+/// one-chunk inference (batch 1, 50 tokens of 64) made about 150 such hand-offs.
+/// The split never changes a value (see above), so neither does this.
+const PARALLEL_FROM: usize = 1 << 15;
+
+/// `with_min_len` for a pass over `values` values: one piece (no split, no
+/// hand-off) below [`PARALLEL_FROM`], rayon's own splitting above.
+fn min_pieces(values: usize) -> usize {
+    if values < PARALLEL_FROM {
+        usize::MAX
+    } else {
+        1
+    }
+}
+
 /// Whether the fused kernels run on `t` (an `f32` tensor on the CPU, kernels on).
 fn fused(t: &Tensor) -> bool {
     t.device().is_cpu() && t.dtype() == DType::F32 && enabled()

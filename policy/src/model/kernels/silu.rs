@@ -27,8 +27,10 @@ impl CustomOp1 for Silu {
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
         let x = values(s, l)?;
         let mut out = vec![0f32; x.len()];
+        let pieces = super::min_pieces(out.len());
         out.par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
+            .with_min_len(pieces)
             .for_each(|(out, x)| {
                 simd(
                     #[inline(always)]
@@ -48,9 +50,11 @@ impl CustomOp1 for Silu {
         let (xv, rv, gv) = (View::of(&x)?, View::of(&res)?, View::of(&grad)?);
         let (xs, ys, g) = (xv.values()?, rv.values()?, gv.values()?);
         let mut dx = vec![0f32; xs.len()];
+        let pieces = super::min_pieces(dx.len());
         dx.par_chunks_mut(CHUNK)
             .zip(xs.par_chunks(CHUNK))
             .zip(ys.par_chunks(CHUNK).zip(g.par_chunks(CHUNK)))
+            .with_min_len(pieces)
             .for_each(|((dx, x), (y, g))| {
                 simd(
                     #[inline(always)]
