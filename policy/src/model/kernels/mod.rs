@@ -72,7 +72,8 @@ pub fn enabled() -> bool {
 /// calling thread. Handing work to the pool from outside it (the main thread of an
 /// inference) costs a wake-up of a worker and a sleep of the caller, tens of µs a
 /// call on this VM's two vCPUs, while one pass over 32 Ki values takes a few µs: a
-/// one-chunk inference (batch 1, 50 tokens of 64) made about 150 such hand-offs.
+/// one-chunk inference (batch 1, 50 tokens of 64) made 60 such hand-offs (attention's
+/// heads and the SiLU, in each of 3 blocks and 10 Euler steps), 0.6 of its 3.0 ms.
 /// The split never changes a value (see above), so neither does this.
 const PARALLEL_FROM: usize = 1 << 15;
 
