@@ -145,3 +145,13 @@ pub fn param_bits(params: &ParamStore, name: &str) -> Vec<u32> {
         .map(|x| x.to_bits())
         .collect()
 }
+
+/// `f`'s result on a rayon pool of `threads` threads of its own (how the tests show
+/// that a value does not depend on the thread count).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}

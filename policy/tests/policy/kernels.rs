@@ -13,6 +13,8 @@ use candle_core::{Device, Tensor, Var};
 use haptic_policy::SeededRng;
 use haptic_policy::model::kernels::{self, composed};
 
+use crate::common::on_threads;
+
 const TOL: f32 = 2e-5;
 
 fn randn(rng: &mut SeededRng, dims: &[usize], std: f32) -> Var {
@@ -230,13 +232,7 @@ fn conv2d_matches_candle_forward_and_backward() {
                 .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
                 .collect::<Vec<_>>()
         };
-        let on = |n: usize| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .unwrap()
-                .install(run)
-        };
+        let on = |n: usize| on_threads(n, run);
         assert!(on(1) == on(3), "conv2d {i}: 1 and 3 threads differ");
     }
 }
@@ -356,13 +352,7 @@ fn same_bits_on_any_number_of_threads(batch: usize) {
         }
         v
     };
-    let on = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(run)
-    };
+    let on = |threads: usize| on_threads(threads, run);
     let one = on(1);
     for threads in [2, 3, 8] {
         let many = on(threads);

@@ -8,7 +8,7 @@ use candle_core::{Device, Tensor};
 use haptic_policy::distill::with_tactile_token;
 use haptic_policy::*;
 
-use crate::common::{random_batch, tiny_cfg};
+use crate::common::{on_threads, random_batch, tiny_cfg};
 
 /// Moves every parameter by `scale × N(0, 1)` (drawn from `seed`), so that no
 /// zero-initialised map (the output layer, the adaLN modulations and gates) stops
@@ -207,13 +207,7 @@ fn sharded_training_gives_the_same_bits_on_any_number_of_threads() {
         out.extend(bits(t.params()));
         out
     };
-    let on = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(run)
-    };
+    let on = |threads: usize| on_threads(threads, run);
     let one = on(1);
     for threads in [2, 3] {
         let many = on(threads);

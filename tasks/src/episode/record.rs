@@ -3,8 +3,8 @@
 //! events (phases, integrity changes) and the stage timings. Touches the twin only to
 //! read it and to render the recorded cameras.
 
-use haptic_dataset::record::{CAMERAS, EpisodeEvent, EpisodeRecord, FrameRecord, TACTILE_PER_TICK};
-use haptic_policy::observation::{BIMANUAL_DOF, TactileMaps};
+use haptic_dataset::record::{CAMERAS, EpisodeEvent, EpisodeRecord, FrameRecord};
+use haptic_policy::observation::BIMANUAL_DOF;
 use haptic_sim::camera::CameraRig;
 
 use super::Episode;
@@ -27,8 +27,6 @@ pub(super) struct Recorder {
     pub(super) opts: RecordOptions,
     pub(super) rig: Option<CameraRig>,
     pub(super) record: EpisodeRecord,
-    /// 120 Hz readings since the last tick.
-    pub(super) pending: Vec<TactileMaps>,
 }
 
 impl Episode {
@@ -56,7 +54,6 @@ impl Episode {
                 ..EpisodeRecord::default()
             },
             opts,
-            pending: vec![],
         });
         Ok(())
     }
@@ -115,12 +112,7 @@ impl Episode {
 
     fn capture_into(&mut self, rec: &mut Recorder) -> Result<()> {
         let (tactile, tactile_load) = self.tactile_maps();
-        let mut t120: [TactileMaps; TACTILE_PER_TICK] = Default::default();
-        let n = rec.pending.len().min(TACTILE_PER_TICK);
-        for k in 0..n {
-            t120[TACTILE_PER_TICK - n + k] = rec.pending[rec.pending.len() - n + k];
-        }
-        rec.pending.clear();
+        let t120 = self.tactile_120hz();
         let mut images = vec![];
         if let Some(rig) = &mut rec.rig {
             let t0 = std::time::Instant::now();

@@ -59,9 +59,6 @@ impl Episode {
                 self.peak_force_n = self
                     .peak_force_n
                     .max(f.normal_force[0].max(f.normal_force[1]));
-                if let Some(r) = &mut self.recorder {
-                    r.pending.push(maps_f32(&f.pads));
-                }
                 self.tick_readings.push(maps_f32(&f.pads));
                 self.last_frame = Some(f);
             }
