@@ -112,6 +112,8 @@ fn reproduce_tiny_writes_every_report() {
     }
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("reproduce.json")).unwrap()).unwrap();
+    // the models' last bits depend on gemm's kernel: the report names this build's
+    assert_eq!(j["matmul_kernel"], haptic_policy::matmul_kernel(), "{j}");
     assert_eq!(j["ablation"].as_array().unwrap().len(), 4);
     assert_eq!(j["ablation"][3]["paper_mean_pct"], 86.7);
     let tau = j["kendall_tau_b"].as_f64().unwrap();

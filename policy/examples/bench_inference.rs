@@ -18,7 +18,10 @@ fn main() -> Result<()> {
     // SAFETY: the first statement of `main`: no other thread exists yet.
     unsafe { haptic_policy::prefer_unpooled_elementwise() };
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
-    println!("threads: {threads}");
+    println!(
+        "threads: {threads}; matrix kernel: {}",
+        haptic_policy::matmul_kernel()
+    );
     let modes = std::env::var("BENCH_MODES")
         .unwrap_or_default()
         .to_lowercase();

@@ -74,9 +74,10 @@ fn main() -> Result<()> {
         let step = total / steps as f64;
         let split = shards.map_or("default".into(), |s| s.to_string());
         println!(
-            "{kind:?}/State, batch {b}: {n_params} parameters, {:.1} steps/s ({:.1} ms a step: loss, backward and AdamW; batch shards {split}; weights {:016x})",
+            "{kind:?}/State, batch {b}: {n_params} parameters, {:.1} steps/s ({:.1} ms a step: loss, backward and AdamW; batch shards {split}; {} kernel; weights {:016x})",
             1.0 / step,
             1e3 * step,
+            haptic_policy::matmul_kernel(),
             digest(trainer.params())?,
         );
     }

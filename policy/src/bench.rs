@@ -10,6 +10,29 @@ use crate::model::FlowModel;
 use crate::observation::{CameraFrame, Observation, TACTILE_PADS, TAXEL_COLS, TAXEL_ROWS};
 use crate::policy::Policy;
 
+/// The micro-kernel candle's matrix products run on in this build on this CPU:
+/// `"AVX-512"` (feature `avx512` and a CPU with AVX-512F), `"AVX2/FMA"`, `"NEON"` or
+/// `"scalar"` (gemm's choice, made the same way). Trained weights differ in their last bits between kernels
+/// (docs/decisions.md#d55), so reports name it.
+pub fn matmul_kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f") {
+            return "AVX-512";
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            return "AVX2/FMA";
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        if std::arch::is_aarch64_feature_detected!("neon") {
+            return "NEON";
+        }
+    }
+    "scalar"
+}
+
 /// Milliseconds per chunk over the timed calls.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InferenceTiming {

@@ -46,6 +46,7 @@ pub mod train;
 pub mod train_config;
 
 pub use batch::{Batch, ObsTensors, Sample};
+pub use bench::matmul_kernel;
 pub use checkpoint::{CheckpointMeta, TrainState, load_model, save_model};
 pub use config::{ModelConfig, Normalization, ObsMode, PolicyKind, RewardCondition, TaskConfig};
 pub use error::{PolicyError, Result};

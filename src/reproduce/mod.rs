@@ -335,7 +335,7 @@ pub fn run(a: &ReproduceOptions, progress: &dyn Progress) -> Result<Reproduced> 
     // 7. our tables beside the paper's
     let mut md = String::new();
     md.push_str(&format!(
-        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student: the teacher's weights without its tactile encoder, a tactile-token head fitted {} steps on the teacher's tokens and {} Stage 3 steps; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms{}.\n\n",
+        "# haptic-twin reproduce ({} scale, seed {})\n\nDataset: {} episodes, {} frames. Models (state observations): baseline {} optimizer steps, teacher {} (its learning rate decaying over {}), student: the teacher's weights without its tactile encoder, a tactile-token head fitted {} steps on the teacher's tokens and {} Stage 3 steps; distillation samples every {} frames. Trials: {} per task and policy, simulated inference latency {} ms{}. Matrix products on gemm's {} kernel (the trained weights' last bits depend on it).\n\n",
         a.scale,
         a.seed,
         ds.info().total_episodes,
@@ -348,7 +348,8 @@ pub fn run(a: &ReproduceOptions, progress: &dyn Progress) -> Result<Reproduced> 
         sc.distill_stride,
         sc.trials,
         a.latency_ms,
-        async_setting(a)
+        async_setting(a),
+        haptic_policy::matmul_kernel()
     ));
     md.push_str("## Main results (sync)\n\nThe paper reports these as a bar chart without numbers (its Fig. of success rates), so only ours are listed.\n\n| Model | Jar | Waffles | Egg | Mean (%) |\n|---|---|---|---|---|\n");
     for (label, key) in [
@@ -434,6 +435,7 @@ pub fn run(a: &ReproduceOptions, progress: &dyn Progress) -> Result<Reproduced> 
     let json = serde_json::json!({
         "scale": a.scale,
         "seed": a.seed,
+        "matmul_kernel": haptic_policy::matmul_kernel(),
         "async": {"rtc": a.rtc, "chunk_threshold": a.chunk_threshold},
         "main": main_rows,
         "ablation": ablation,
