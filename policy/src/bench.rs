@@ -12,8 +12,8 @@ use crate::policy::Policy;
 
 /// The micro-kernel candle's matrix products run on in this build on this CPU:
 /// `"AVX-512"` (feature `avx512` and a CPU with AVX-512F), `"AVX2/FMA"`, `"NEON"` or
-/// `"scalar"` (gemm's choice, made the same way). Trained weights differ in their last bits between kernels
-/// (docs/decisions.md#d55), so reports name it.
+/// `"scalar"` (gemm's own choice, made the same way). Trained weights differ in their
+/// last bits between kernels (docs/decisions.md#d55), so reports name it.
 pub fn matmul_kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {

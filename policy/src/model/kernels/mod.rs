@@ -70,11 +70,13 @@ pub fn enabled() -> bool {
 
 /// The fewest `f32` values a kernel's pass hands to rayon: below, it runs on the
 /// calling thread. Handing work to the pool from outside it (the main thread of an
-/// inference) costs a wake-up of a worker and a sleep of the caller, tens of µs a
-/// call on this VM's two vCPUs, while one pass over 32 Ki values takes a few µs: a
-/// one-chunk inference (batch 1, 50 tokens of 64) made 60 such hand-offs (attention's
-/// heads and the SiLU, in each of 3 blocks and 10 Euler steps), 0.6 of its 3.0 ms.
-/// The split never changes a value (see above), so neither does this.
+/// inference) wakes a worker and puts the caller to sleep until it is done, even on a
+/// pool of one thread: a one-chunk inference (batch 1, 50 tokens of 64) made 60 such
+/// hand-offs (attention's heads and the SiLU, in each of 3 blocks and 10 Euler steps),
+/// 3 of its 5.4 ms on the idle VM (experiment 31). 32 Ki lies between the velocity
+/// network's passes at batch 1 (at most 10 Ki values) and a training shard's (32
+/// samples: 100 Ki and more), which still split. The split never changes a value (see
+/// above), so neither does this.
 const PARALLEL_FROM: usize = 1 << 15;
 
 /// `with_min_len` for a pass over `values` values: one piece (no split, no
