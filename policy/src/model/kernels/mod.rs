@@ -13,7 +13,8 @@
 //!
 //! Every kernel runs on `f32` CPU tensors; on another device or dtype the public
 //! functions fall back to the same maths built of candle's ops ([`composed`]), which
-//! the tests also use as the reference. Work is split over the batch (rayon), and no
+//! the tests also use as the reference. Work is split over the batch (rayon; a pass
+//! over fewer than 32 Ki values (`PARALLEL_FROM`) stays on the calling thread), and no
 //! value's sum depends on the split, so results are the same bits for any number of
 //! threads.
 
